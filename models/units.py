@@ -1,0 +1,81 @@
+"""Physical units of ports and parameters: parsing, compatibility and linear conversion.
+
+Units are written as plain strings in the style of Modelica/FMI ("rad/s", "N.m", "V", "kg.m2",
+"N.m.s/rad", "1" for dimensionless). Parsing and dimensional analysis are delegated to pint; this
+module only normalises the spelling and exposes the two questions the rest of the code asks:
+"are these two units compatible?" and "by which factor/offset does a value convert?".
+Radians are treated as dimensionless (as pint and SI do), so "rad/s" and "1/s" are compatible.
+"""
+from __future__ import annotations
+
+import functools
+import re
+
+import pint
+
+_REGISTRY = pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
+_REGISTRY.define("Ohm = ohm")  # Modelica/FMI spelling
+
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+class UnitError(ValueError):
+    """A unit string cannot be parsed or two units are not compatible."""
+
+
+def _pint_spelling(unit: str) -> str:
+    """Turn Modelica spelling ("N.m", "kg.m2", "m/s2") into pint's ("N*m", "kg*m**2")."""
+    text = unit.strip()
+    if text in ("", "1", "-"):
+        return "dimensionless"
+    text = text.replace(".", "*")
+    # exponents written as trailing digits: m2 -> m**2, s-1 -> s**-1
+    text = re.sub(r"([A-Za-z])(-?\d+)", r"\1**\2", text)
+    return text
+
+
+@functools.lru_cache(maxsize=None)
+def parse(unit: str) -> pint.Unit:
+    """Parse a unit string; raises UnitError with the offending text."""
+    try:
+        return _REGISTRY.Unit(_pint_spelling(unit))
+    except Exception as exc:  # pint raises several unrelated types
+        raise UnitError(f"cannot parse unit '{unit}': {exc}") from None
+
+
+def compatible(a: str, b: str) -> bool:
+    """True when quantities in unit ``a`` can be converted to unit ``b``."""
+    return parse(a).dimensionality == parse(b).dimensionality
+
+
+@functools.lru_cache(maxsize=None)
+def conversion(a: str, b: str) -> tuple[float, float]:
+    """Return (factor, offset) such that value_in_b = factor * value_in_a + offset."""
+    if not compatible(a, b):
+        raise UnitError(f"unit '{a}' is not compatible with '{b}'")
+    q0 = _REGISTRY.Quantity(0.0, parse(a)).to(parse(b)).magnitude
+    q1 = _REGISTRY.Quantity(1.0, parse(a)).to(parse(b)).magnitude
+    return float(q1 - q0), float(q0)
+
+
+@functools.lru_cache(maxsize=None)
+def base_exponents(unit: str) -> tuple[dict[str, int], float]:
+    """Exponents of SI base units and the factor to them, as FMI <BaseUnit> wants.
+
+    Radians do not survive pint's dimensional analysis, so their exponent is read from the
+    unit expression itself (e.g. "rad/s" -> rad=1, s=-1).
+    """
+    u = parse(unit)
+    q = _REGISTRY.Quantity(1.0, u).to_base_units()
+    names = {"kilogram": "kg", "meter": "m", "second": "s", "ampere": "A", "kelvin": "K",
+             "mole": "mol", "candela": "cd", "radian": "rad"}
+    exps: dict[str, int] = {}
+    for name, power in q.unit_items():
+        key = names.get(name)
+        if key is None:
+            continue
+        exps[key] = exps.get(key, 0) + int(round(power))
+    rad_power = sum(int(round(p)) for n, p in u._units.items() if n == "radian")
+    if rad_power:
+        exps["rad"] = rad_power
+    return {k: v for k, v in exps.items() if v}, float(q.magnitude)
