@@ -1,0 +1,118 @@
+"""Performance metrics of recorded responses (plain functions on arrays).
+
+All functions take the time vector ``t`` (s, shape (n,)) and a signal ``y`` (shape (n,)).
+Definitions (stated so the numbers can be checked by hand):
+
+* rise time: first crossing of 90 % minus first crossing of 10 % of the step from y(0) to the
+  reference (linear interpolation between samples);
+* settling time: last time |y - r| > tolerance * |r - y(0)|, i.e. from then on y stays in the band;
+* overshoot: max excursion beyond the reference, as a fraction of the step (0 when none);
+* steady-state error: mean of r - y over the final ``window`` s;
+* signed tracking error of a circle (Table 6.1): mean over the final window of
+  (distance from the centre) - R, in mm, positive outside the path;
+* convergence time: first time after which |error| stays below a band (region A of the figures);
+* chattering: total variation of the control signal per second, TV(u)/T, in units of u per s;
+* control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _crossing(t: np.ndarray, y: np.ndarray, level: float, rising: bool) -> float:
+    """First time y crosses ``level`` in the given direction (NaN if never)."""
+    above = y >= level if rising else y <= level
+    idx = np.flatnonzero(above)
+    if idx.size == 0:
+        return float("nan")
+    k = idx[0]
+    if k == 0:
+        return float(t[0])
+    y0, y1 = y[k - 1], y[k]
+    frac = 0.0 if y1 == y0 else (level - y0) / (y1 - y0)
+    return float(t[k - 1] + frac * (t[k] - t[k - 1]))
+
+
+def rise_time(t: np.ndarray, y: np.ndarray, reference: float, low: float = 0.1,
+              high: float = 0.9) -> float:
+    """10-90 % rise time in s of a step from y(0) to ``reference``."""
+    y0 = float(y[0])
+    step = reference - y0
+    rising = step > 0
+    t_lo = _crossing(t, y, y0 + low * step, rising)
+    t_hi = _crossing(t, y, y0 + high * step, rising)
+    return t_hi - t_lo
+
+
+def settling_time(t: np.ndarray, y: np.ndarray, reference: float,
+                  tolerance: float = 0.02) -> float:
+    """Time in s after which y stays within ``tolerance`` * |step| of the reference."""
+    band = tolerance * abs(reference - float(y[0]))
+    outside = np.flatnonzero(np.abs(y - reference) > band)
+    if outside.size == 0:
+        return float(t[0])
+    k = outside[-1]
+    if k == len(t) - 1:
+        return float("nan")  # never settled within the run
+    return float(t[k + 1])
+
+
+def overshoot(t: np.ndarray, y: np.ndarray, reference: float) -> float:
+    """Overshoot beyond the reference as a fraction of the step (0 if none)."""
+    step = reference - float(y[0])
+    if step == 0:
+        return 0.0
+    excursion = (y - reference) / step
+    return float(max(0.0, np.max(excursion)))
+
+
+def _final(t: np.ndarray, window: float | None) -> np.ndarray:
+    if window is None:
+        window = 0.1 * (t[-1] - t[0])
+    mask = t >= t[-1] - window
+    return mask
+
+
+def steady_state_error(t: np.ndarray, y: np.ndarray, reference: float,
+                       window: float | None = None) -> float:
+    """Mean of reference - y over the final ``window`` s (default: last 10 % of the run)."""
+    return float(np.mean(reference - y[_final(t, window)]))
+
+
+def circle_error(x: np.ndarray, y: np.ndarray, radius: float,
+                 center: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Signed distance to a circle in m: (distance from the centre) - R, positive outside."""
+    return np.hypot(x - center[0], y - center[1]) - radius
+
+
+def tracking_error_mm(t: np.ndarray, x: np.ndarray, y: np.ndarray, radius: float,
+                      center: tuple[float, float] = (0.0, 0.0),
+                      window: float | None = None) -> float:
+    """Signed steady-state tracking error of Table 6.1 in mm (region B, positive outside)."""
+    err = circle_error(x, y, radius, center)
+    return float(1e3 * np.mean(err[_final(t, window)]))
+
+
+def convergence_time(t: np.ndarray, error: np.ndarray, band: float) -> float:
+    """First time in s after which |error| stays below ``band`` (NaN if it never does)."""
+    outside = np.flatnonzero(np.abs(error) > band)
+    if outside.size == 0:
+        return float(t[0])
+    k = outside[-1]
+    return float("nan") if k == len(t) - 1 else float(t[k + 1])
+
+
+def chattering(t: np.ndarray, u: np.ndarray) -> float:
+    """Total variation of u per second: sum |u[k+1] - u[k]| / (t_end - t_start)."""
+    duration = float(t[-1] - t[0])
+    return float(np.sum(np.abs(np.diff(u))) / duration) if duration > 0 else 0.0
+
+
+def control_effort(t: np.ndarray, u: np.ndarray) -> float:
+    """Integral of |u| dt (trapezoidal), in units of u times s."""
+    return float(np.trapezoid(np.abs(u), t))
+
+
+def energy(t: np.ndarray, u: np.ndarray, v: np.ndarray | None = None) -> float:
+    """Integral of u*v dt (e.g. voltage*current -> J); of u^2 dt when ``v`` is None."""
+    return float(np.trapezoid(u * (u if v is None else v), t))

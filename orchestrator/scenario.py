@@ -1,0 +1,439 @@
+"""Scenario files: YAML -> validated :class:`Scenario` (schema, includes, overrides, line numbers).
+
+A scenario names components (a registered block + level, or an FMU file), stimuli (sources with one
+output ``y``), connections with their interface timing, the experiment, recorded signals, plots,
+metrics, expectations and optionally a matrix of cases (rows x columns of overrides, for tables
+such as Table 6.1). See scenarios/README.md for the format with examples.
+
+Loading is strict: the YAML is read with the safe loader, unknown keys and wrong types are errors,
+and every error is an :class:`~models.errors.InputError` naming the file, the line, the key path
+and what was expected. ``extends: base.yaml`` deep-merges a base scenario (maps merge, lists and
+scalars are replaced); ``--set path.to.key=value`` overrides any value after merging.
+"""
+from __future__ import annotations
+
+import copy
+import pathlib
+import re
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, \
+    model_validator
+
+from models.errors import InputError
+
+NAME = r"^[A-Za-z_][A-Za-z0-9_]*$"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Component(_Strict):
+    """A block from the registry (``block`` + ``level``) or an FMU file (``fmu``)."""
+
+    block: str | None = None
+    level: str | None = None
+    options: dict[str, Any] = Field(default_factory=dict,
+                                    description="structural options of the level's factory")
+    fmu: str | None = Field(None, description="path of an FMU, relative to the scenario file")
+    parameters: dict[str, float] = Field(default_factory=dict)
+    start: dict[str, float] = Field(default_factory=dict,
+                                    description="start values of states (and unconnected inputs)")
+    step: float | None = Field(None, gt=0, description="communication step in s")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "Component":
+        if (self.block is None) == (self.fmu is None):
+            raise ValueError("a component needs exactly one of 'block' or 'fmu'")
+        if self.fmu is not None and (self.level or self.options):
+            raise ValueError("'level' and 'options' belong to 'block' components, not 'fmu'")
+        return self
+
+
+class Stimulus(_Strict):
+    """A source signal with one output ``y``: constant, step, ramp, sine or table."""
+
+    type: Literal["constant", "step", "ramp", "sine", "table"]
+    value: float = 0.0
+    initial: float = 0.0
+    final: float = 1.0
+    time: float = Field(0.0, ge=0, description="step time / ramp start in s")
+    slope: float = 0.0
+    amplitude: float = 1.0
+    frequency: float = Field(1.0, gt=0, description="Hz")
+    phase: float = 0.0
+    offset: float = 0.0
+    times: list[float] = Field(default_factory=list)
+    values: list[float] = Field(default_factory=list)
+    interpolation: Literal["linear", "hold"] = "linear"
+    unit: str = "1"
+
+    @model_validator(mode="after")
+    def _table(self) -> "Stimulus":
+        if self.type == "table":
+            if len(self.times) < 1 or len(self.times) != len(self.values):
+                raise ValueError("a table needs 'times' and 'values' of the same non-zero length")
+            if any(b <= a for a, b in zip(self.times, self.times[1:])):
+                raise ValueError("table 'times' must increase strictly")
+        return self
+
+
+class Connection(_Strict):
+    """``from``/``to`` ports ("component.port"), or ``connect`` two connectors pairwise."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    source: str | None = Field(None, alias="from")
+    target: str | None = Field(None, alias="to")
+    connect: list[str] | None = None
+    delay: float = Field(0.0, ge=0, description="transport delay in s")
+    extrapolation: Literal["hold", "linear"] = "hold"
+    scale: float | None = Field(None, description="value_to = scale*value_from + offset "
+                                                  "(default: unit conversion)")
+    offset: float = 0.0
+
+    @model_validator(mode="after")
+    def _form(self) -> "Connection":
+        if self.connect is not None:
+            if self.source or self.target:
+                raise ValueError("use either 'from'/'to' or 'connect', not both")
+            if len(self.connect) != 2:
+                raise ValueError("'connect' takes exactly two connectors [a.flange, b.flange]")
+        elif not (self.source and self.target):
+            raise ValueError("a connection needs 'from' and 'to' (or 'connect')")
+        return self
+
+
+class Experiment(_Strict):
+    """Start/stop time, default communication step, master algorithm, recording step."""
+
+    start: float = 0.0
+    stop: float = Field(..., gt=0)
+    step: float = Field(0.001, gt=0, description="default communication step in s")
+    master: Literal["gauss_seidel", "jacobi"] = "gauss_seidel"
+    record_step: float | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _order(self) -> "Experiment":
+        if self.stop <= self.start:
+            raise ValueError("'stop' must be after 'start'")
+        return self
+
+
+class Zoom(_Strict):
+    name: str
+    xlim: tuple[float, float]
+    ylim: tuple[float, float]
+
+
+class Plot(_Strict):
+    """A figure: time responses, a phase portrait (with the sliding surface) or an x-y path."""
+
+    name: str = Field(..., pattern=NAME)
+    title: str = ""
+    kind: Literal["time", "phase", "path"] = "time"
+    x: str | None = None
+    y: list[str] = Field(default_factory=list)
+    surface_slope: float | None = Field(None, description="lambda of s = lambda e + de/dt, "
+                                                          "drawn on phase portraits")
+    zoom: list[Zoom] = Field(default_factory=list)
+
+
+class Metric(_Strict):
+    """A number computed from recorded signals (see orchestrator/metrics.py)."""
+
+    name: str = Field(..., pattern=NAME)
+    kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
+                  "tracking_error_mm", "convergence_time", "chattering", "control_effort",
+                  "energy", "final_value", "max_abs"]
+    signal: str
+    reference: float | None = None
+    window: float | None = Field(None, gt=0, description="final stretch in s (region B)")
+    tolerance: float = Field(0.02, gt=0, description="settling band, fraction of the step")
+    radius: float | None = Field(None, gt=0, description="circle radius in m for "
+                                                         "tracking_error_mm")
+    signal_y: str | None = None
+    center: tuple[float, float] = (0.0, 0.0)
+
+
+class Expectation(_Strict):
+    """A check on a metric: min/max bounds, or a value with a tolerance; ``thesis`` for reports."""
+
+    metric: str
+    case: str | None = None
+    min: float | None = None
+    max: float | None = None
+    value: float | None = None
+    tolerance: float | None = None
+    thesis: float | None = None
+    note: str = ""
+
+
+class Matrix(_Strict):
+    """Cases as rows x columns of overrides (dotted key paths -> values)."""
+
+    rows: dict[str, dict[str, Any]]
+    columns: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"": {}})
+    metric: str | None = Field(None, description="metric tabulated in the report")
+    thesis: dict[str, dict[str, float | None]] = Field(default_factory=dict)
+    skip: list[list[str]] = Field(default_factory=list, description="[row, column] pairs "
+                                                                   "not run (N/A)")
+
+
+class Scenario(_Strict):
+    """A validated scenario (after ``extends`` and ``--set``)."""
+
+    name: str = Field(..., pattern=NAME)
+    description: str = ""
+    thesis: str = Field("", description="what of the thesis it reproduces")
+    components: dict[str, Component]
+    stimuli: dict[str, Stimulus] = Field(default_factory=dict)
+    connections: list[Connection] = Field(default_factory=list)
+    experiment: Experiment
+    record: list[str] = Field(default_factory=list, description="signals; empty = all outputs")
+    plots: list[Plot] = Field(default_factory=list)
+    metrics: list[Metric] = Field(default_factory=list)
+    expectations: list[Expectation] = Field(default_factory=list)
+    matrix: Matrix | None = None
+
+    @field_validator("components", "stimuli")
+    @classmethod
+    def _names(cls, value: dict) -> dict:
+        for name in value:
+            if not re.match(NAME, name):
+                raise ValueError(f"name '{name}' must be an identifier (letters, digits, _)")
+        return value
+
+    @model_validator(mode="after")
+    def _unique(self) -> "Scenario":
+        both = set(self.components) & set(self.stimuli)
+        if both:
+            raise ValueError(f"names used both as component and stimulus: {sorted(both)}")
+        return self
+
+
+# ----------------------------------------------------------------------------- loading
+class SourceMap:
+    """Finds the file and line of a key path in the YAML documents a scenario came from."""
+
+    def __init__(self) -> None:
+        self._docs: list[tuple[str, yaml.Node]] = []
+
+    def add(self, file: str, node: yaml.Node | None) -> None:
+        """Register a document; later ones take precedence (they override earlier ones)."""
+        if node is not None:
+            self._docs.insert(0, (file, node))
+
+    def locate(self, path: tuple) -> tuple[str, int | None]:
+        """(file, 1-based line) of the deepest node found along ``path``."""
+        best = (self._docs[-1][0] if self._docs else "?", None)
+        for file, root in self._docs:
+            node, line, depth = root, None, 0
+            for key in path:
+                child = _child(node, key)
+                if child is None:
+                    break
+                node, depth = child, depth + 1
+                line = child.start_mark.line + 1
+            if depth == len(path) and line is not None:
+                return file, line
+            if line is not None and best[1] is None:
+                best = (file, line)
+        return best
+
+
+def _child(node: yaml.Node, key) -> yaml.Node | None:
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            if k.value == str(key):
+                return v
+    if isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
+        return node.value[key]
+    return None
+
+
+def _read_yaml(path: pathlib.Path) -> tuple[dict, yaml.Node | None]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: scenario file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the scenario file ({exc})") from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise InputError(f"{path}:{where}: invalid YAML: {problem}; expected a YAML mapping "
+                         f"of scenario keys") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: line 1: a scenario must be a YAML mapping (name, components, "
+                         f"experiment, ...), got {type(data).__name__}")
+    return data, node
+
+
+def deep_merge(base: dict, override: dict) -> dict:
+    """Maps merge recursively; anything else in ``override`` replaces ``base``."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _load_raw(path: pathlib.Path, sources: SourceMap, chain: tuple = ()) -> dict:
+    path = path.resolve()
+    if path in chain:
+        raise InputError(f"{path}: 'extends' forms a cycle: "
+                         + " -> ".join(str(p) for p in chain + (path,)))
+    data, node = _read_yaml(path)
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        sources.add(str(path), node)
+        return data
+    if not isinstance(base_name, str):
+        raise InputError(f"{path}: line {sources_line(node, 'extends')}: key 'extends' must be "
+                         f"a file name (string), got {base_name!r}")
+    base = _load_raw(path.parent / base_name, sources, chain + (path,))
+    sources.add(str(path), node)
+    return deep_merge(base, data)
+
+
+def sources_line(node: yaml.Node | None, key: str) -> int | None:
+    """Line of a top-level key in a document node."""
+    child = _child(node, key) if node is not None else None
+    return child.start_mark.line + 1 if child is not None else None
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b.c=value`` -> (["a", "b", "c"], value parsed as a YAML scalar)."""
+    if "=" not in text:
+        raise InputError(f"--set {text!r}: expected KEY=VALUE, e.g. "
+                         f"components.ctrl.parameters.lambda1=2")
+    key, value = text.split("=", 1)
+    if not key.strip():
+        raise InputError(f"--set {text!r}: the key before '=' is empty")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else ""
+    except yaml.YAMLError:
+        parsed = value
+    return key.strip().split("."), parsed
+
+
+def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") -> None:
+    """Set ``value`` at a dotted path; a key may itself contain dots (e.g. a port name).
+
+    At each level the longest run of segments naming an existing key wins; list items are
+    addressed by index. Missing keys are created (validation then says if they are wrong).
+    """
+    node: Any = data
+    i = 0
+    while i < len(segments):
+        last = i == len(segments) - 1
+        if isinstance(node, list):
+            try:
+                idx = int(segments[i])
+                node[idx]  # noqa: B018 - bounds check
+            except (ValueError, IndexError):
+                raise InputError(f"{label} {'.'.join(segments)}: '{segments[i]}' is not a valid "
+                                 f"index of a list of {len(node)} items") from None
+            if last:
+                node[idx] = value
+                return
+            node, i = node[idx], i + 1
+            continue
+        if not isinstance(node, dict):
+            raise InputError(f"{label} {'.'.join(segments)}: '{'.'.join(segments[:i])}' is a "
+                             f"value, not a mapping")
+        for j in range(len(segments), i, -1):
+            key = ".".join(segments[i:j])
+            if key in node:
+                break
+        else:
+            j, key = i + 1, segments[i]
+            if j < len(segments):
+                node[key] = {}
+        if j == len(segments):
+            node[key] = value
+            return
+        node, i = node[key], j
+
+
+def _format_validation(exc: ValidationError, sources: SourceMap) -> str:
+    parts = []
+    for err in exc.errors()[:5]:
+        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        # pydantic puts union/literal branch names into loc; keep real keys only
+        loc = tuple(p for p in loc if not (isinstance(p, str) and p in ("str", "float", "int")))
+        file, line = sources.locate(loc)
+        key = ".".join(str(p) for p in loc) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (not part of the scenario schema)"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        where = f"{file}: line {line}" if line else file
+        parts.append(f"{where}: key '{key}': {msg}")
+    more = len(exc.errors()) - 5
+    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+
+
+def load_scenario(path: str | pathlib.Path, overrides: list[str] | None = None,
+                  ) -> tuple[Scenario, SourceMap, pathlib.Path]:
+    """Read, merge, override and validate a scenario file.
+
+    Returns the scenario, the source map (for later error messages that need a line) and the
+    scenario's folder (relative FMU paths are resolved against it).
+    """
+    path = pathlib.Path(path)
+    sources = SourceMap()
+    data = _load_raw(path, sources)
+    for text in overrides or []:
+        segments, value = parse_override(text)
+        set_path(data, segments, value)
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(_format_validation(exc, sources)) from None
+    return scenario, sources, path.resolve().parent
+
+
+def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
+    """A new scenario with dotted-path ``overrides`` applied (used for matrix cases)."""
+    data = scenario.model_dump(by_alias=True, exclude_none=True)
+    for key, value in overrides.items():
+        set_path(data, key.split("."), value, label="case override")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(f"scenario {scenario.name}: a case override gives an invalid scenario: "
+                         + _format_validation(exc, SourceMap())) from None
+
+
+Case = tuple[str, str, Scenario]
+
+
+def cases(scenario: Scenario) -> list[Case]:
+    """(row, column, scenario) for every case of the matrix, or one case for a plain scenario."""
+    if scenario.matrix is None:
+        return [("", "", scenario)]
+    skip = {tuple(p) for p in scenario.matrix.skip}
+    out = []
+    for row, row_set in scenario.matrix.rows.items():
+        for col, col_set in scenario.matrix.columns.items():
+            if (row, col) in skip:
+                continue
+            out.append((row, col, apply_overrides(scenario, {**row_set, **col_set})))
+    return out
+
+
+__all__ = ["Scenario", "Component", "Stimulus", "Connection", "Experiment", "Plot", "Metric",
+           "Expectation", "Matrix", "SourceMap", "load_scenario", "apply_overrides", "cases",
+           "deep_merge", "parse_override", "set_path"]

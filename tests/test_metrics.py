@@ -1,0 +1,87 @@
+"""Metrics against closed-form responses of first- and second-order systems."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from orchestrator import metrics
+
+TAU = 0.2
+T = np.linspace(0.0, 3.0, 30001)
+FIRST = 1.0 - np.exp(-T / TAU)
+
+
+def second_order(zeta: float, wn: float) -> np.ndarray:
+    wd = wn * math.sqrt(1 - zeta**2)
+    phi = math.acos(zeta)
+    return 1 - np.exp(-zeta * wn * T) * np.sin(wd * T + phi) / math.sqrt(1 - zeta**2)
+
+
+def test_rise_time_of_first_order_is_tau_ln9():
+    assert metrics.rise_time(T, FIRST, 1.0) == pytest.approx(TAU * math.log(9), rel=1e-4)
+
+
+def test_settling_time_2_percent_is_tau_ln50():
+    assert metrics.settling_time(T, FIRST, 1.0, 0.02) == pytest.approx(TAU * math.log(50),
+                                                                       abs=2e-4)
+
+
+def test_first_order_has_no_overshoot():
+    assert metrics.overshoot(T, FIRST, 1.0) == 0.0
+
+
+@pytest.mark.parametrize("zeta", [0.2, 0.5, 0.7])
+def test_overshoot_of_second_order(zeta):
+    expected = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    assert metrics.overshoot(T, second_order(zeta, 10.0), 1.0) == pytest.approx(expected,
+                                                                                rel=1e-4)
+
+
+def test_downward_step_metrics_are_symmetric():
+    down = 1.0 - FIRST  # from 1 to 0
+    assert metrics.rise_time(T, down, 0.0) == pytest.approx(TAU * math.log(9), rel=1e-4)
+    assert metrics.overshoot(T, down, 0.0) == 0.0
+
+
+def test_settling_never_reached_is_nan():
+    assert math.isnan(metrics.settling_time(T, 0.5 * FIRST, 1.0))
+
+
+def test_steady_state_error_over_final_window():
+    y = 0.9 * FIRST
+    assert metrics.steady_state_error(T, y, 1.0, window=0.5) == pytest.approx(0.1, abs=1e-5)
+
+
+def test_tracking_error_sign_outside_positive():
+    phi = np.linspace(0, 2 * np.pi, 1000)
+    t = np.linspace(0, 10, 1000)
+    r = 3.0 + 0.0042
+    x, y = r * np.sin(phi), 3.0 - r * np.cos(phi)
+    assert metrics.tracking_error_mm(t, x, y, 3.0, center=(0.0, 3.0)) == pytest.approx(4.2)
+    r = 3.0 - 0.016
+    x, y = r * np.sin(phi), 3.0 - r * np.cos(phi)
+    assert metrics.tracking_error_mm(t, x, y, 3.0, center=(0.0, 3.0)) == pytest.approx(-16.0)
+
+
+def test_chattering_of_a_square_wave():
+    t = np.linspace(0, 1, 1001)
+    u = np.where((np.arange(1001) // 10) % 2 == 0, 1.0, -1.0)  # switches every 10 samples
+    switches = np.count_nonzero(np.diff(u))
+    assert metrics.chattering(t, u) == pytest.approx(2.0 * switches / 1.0)
+    assert metrics.chattering(t, np.ones_like(t)) == 0.0
+
+
+def test_effort_and_energy_of_a_sine():
+    t = np.linspace(0, 1, 100001)
+    u = np.sin(2 * np.pi * t)
+    assert metrics.control_effort(t, u) == pytest.approx(2 / np.pi, rel=1e-6)
+    assert metrics.energy(t, u) == pytest.approx(0.5, rel=1e-6)
+    assert metrics.energy(t, u, 2 * u) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_convergence_time_of_decaying_error():
+    err = 0.1 * np.exp(-T / TAU)
+    assert metrics.convergence_time(T, err, 0.001) == pytest.approx(TAU * math.log(100),
+                                                                    abs=2e-4)
