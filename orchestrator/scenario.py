@@ -231,11 +231,11 @@ class SourceMap:
         for file, root in self._docs:
             node, line, depth = root, None, 0
             for key in path:
-                child = _child(node, key)
-                if child is None:
+                found = _child(node, key)
+                if found is None:
                     break
-                node, depth = child, depth + 1
-                line = child.start_mark.line + 1
+                node, line = found
+                depth += 1
             if depth == len(path) and line is not None:
                 return file, line
             if line is not None and best[1] is None:
@@ -243,13 +243,14 @@ class SourceMap:
         return best
 
 
-def _child(node: yaml.Node, key) -> yaml.Node | None:
+def _child(node: yaml.Node, key) -> tuple[yaml.Node, int] | None:
+    """The child node at ``key`` and the 1-based line where its key (or item) starts."""
     if isinstance(node, yaml.MappingNode):
         for k, v in node.value:
             if k.value == str(key):
-                return v
+                return v, k.start_mark.line + 1
     if isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
-        return node.value[key]
+        return node.value[key], node.value[key].start_mark.line + 1
     return None
 
 
@@ -308,8 +309,8 @@ def _load_raw(path: pathlib.Path, sources: SourceMap, chain: tuple = ()) -> dict
 
 def sources_line(node: yaml.Node | None, key: str) -> int | None:
     """Line of a top-level key in a document node."""
-    child = _child(node, key) if node is not None else None
-    return child.start_mark.line + 1 if child is not None else None
+    found = _child(node, key) if node is not None else None
+    return found[1] if found is not None else None
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
