@@ -1,0 +1,50 @@
+"""Stimuli of a scenario as source blocks: one output ``y``, a function of time only.
+
+Each stimulus becomes an ordinary symbolic :class:`~models.block.Block` (no states, no inputs),
+so it is stepped, fused, linearised and exported exactly like any other block:
+
+* constant: y = value
+* step: y = initial for t < time, final from t = time on
+* ramp: y = initial for t < time, then initial + slope (t - time)
+* sine: y = offset + amplitude sin(2 pi frequency t + phase)
+* table: piecewise linear through (times, values) ("linear"), or held at each value until the
+  next time ("hold"); constant beyond both ends.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from models.block import Block, BlockBuilder
+from orchestrator.scenario import Stimulus
+
+
+def stimulus_expression(stim: Stimulus, t: ca.SX) -> ca.SX:
+    """The stimulus as a CasADi expression of time ``t`` (s)."""
+    if stim.type == "constant":
+        return ca.SX(stim.value)
+    if stim.type == "step":
+        return ca.if_else(t >= stim.time, stim.final, stim.initial)
+    if stim.type == "ramp":
+        return stim.initial + stim.slope * ca.fmax(t - stim.time, 0.0)
+    if stim.type == "sine":
+        return stim.offset + stim.amplitude * ca.sin(2 * math.pi * stim.frequency * t
+                                                     + stim.phase)
+    times, values = stim.times, stim.values
+    expr = ca.SX(values[-1])
+    for k in range(len(times) - 2, -1, -1):  # build from the right: if t < t_{k+1} ...
+        if stim.interpolation == "hold":
+            piece = ca.SX(values[k])
+        else:
+            slope = (values[k + 1] - values[k]) / (times[k + 1] - times[k])
+            piece = values[k] + slope * (t - times[k])
+        expr = ca.if_else(t < times[k + 1], piece, expr)
+    return ca.if_else(t < times[0], values[0], expr)
+
+
+def stimulus_block(name: str, stim: Stimulus) -> Block:
+    """A source block named ``name`` whose output ``y`` follows ``stim``."""
+    b = BlockBuilder("stimulus", stim.type, f"stimulus '{name}': {stim.type} signal")
+    b.output("y", stim.unit, stimulus_expression(stim, b.t), f"{stim.type} signal")
+    return b.build()
