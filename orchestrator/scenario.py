@@ -138,6 +138,8 @@ class Plot(_Strict):
     surface_slope: float | None = Field(None, description="lambda of s = lambda e + de/dt, "
                                                           "drawn on phase portraits")
     zoom: list[Zoom] = Field(default_factory=list)
+    circle: tuple[float, float, float] | None = Field(
+        None, description="reference circle (x_c, y_c, R) in m drawn on path plots")
 
 
 class Metric(_Strict):
