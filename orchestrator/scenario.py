@@ -168,6 +168,8 @@ class Expectation(_Strict):
     max: float | None = None
     value: float | None = None
     tolerance: float | None = None
+    less_than: str | None = Field(None, description="label of another case whose value of "
+                                                    "the same metric must be larger")
     thesis: float | None = None
     note: str = ""
 
@@ -198,6 +200,8 @@ class Scenario(_Strict):
     metrics: list[Metric] = Field(default_factory=list)
     expectations: list[Expectation] = Field(default_factory=list)
     matrix: Matrix | None = None
+    notes: list[str] = Field(default_factory=list,
+                             description="modelling notes printed in the report's discussion")
 
     @field_validator("components", "stimuli")
     @classmethod

@@ -1,0 +1,221 @@
+"""The run report: metrics.json and report.md with the thesis's numbers side by side.
+
+Inputs are plain data: the scenario, one :class:`CaseOutcome` per case (metrics, completeness),
+the evaluated expectations and the figure files. The discussion of differences to the thesis is
+generated from the numbers (sign, magnitude, ordering of controllers per column), followed by the
+scenario's own modelling notes.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+from dataclasses import dataclass, field
+
+from orchestrator.scenario import Expectation, Scenario
+
+
+@dataclass
+class CaseOutcome:
+    """What one case of a scenario produced."""
+
+    row: str
+    column: str
+    metrics: dict[str, float]
+    complete: bool = True
+    error: str | None = None
+    timing: list[dict] = field(default_factory=list)
+    wall_time: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """Human-readable case name ("row / column", or the scenario's name for a plain run)."""
+        return " / ".join(p for p in (self.row, self.column) if p) or "run"
+
+
+@dataclass
+class ExpectationResult:
+    """An expectation evaluated on a case's metric."""
+
+    expectation: Expectation
+    case: str
+    value: float | None
+    passed: bool
+    reason: str
+
+
+def evaluate_expectations(scenario: Scenario, outcomes: list[CaseOutcome]
+                          ) -> list[ExpectationResult]:
+    """Check every expectation against the matching case(s)."""
+    results = []
+    for exp in scenario.expectations:
+        targets = [o for o in outcomes if exp.case in (None, o.label)]
+        if not targets:
+            results.append(ExpectationResult(exp, exp.case or "?", None, False,
+                                             f"no case named '{exp.case}'"))
+        for o in targets:
+            value = o.metrics.get(exp.metric)
+            if value is None or (isinstance(value, float) and math.isnan(value)):
+                results.append(ExpectationResult(exp, o.label, value, False,
+                                                 f"metric '{exp.metric}' not available"))
+                continue
+            problems = []
+            if exp.min is not None and value < exp.min:
+                problems.append(f"{value:.6g} < min {exp.min:g}")
+            if exp.max is not None and value > exp.max:
+                problems.append(f"{value:.6g} > max {exp.max:g}")
+            if exp.value is not None:
+                tol = exp.tolerance if exp.tolerance is not None else 1e-6 * max(1, abs(exp.value))
+                if abs(value - exp.value) > tol:
+                    problems.append(f"|{value:.6g} - {exp.value:g}| > {tol:g}")
+            if exp.less_than is not None:
+                other = next((x.metrics.get(exp.metric) for x in outcomes
+                              if x.label == exp.less_than), None)
+                if other is None:
+                    problems.append(f"no value for case '{exp.less_than}'")
+                elif not value < other:
+                    problems.append(f"{value:.6g} is not below {exp.less_than}'s {other:.6g}")
+            results.append(ExpectationResult(exp, o.label, value, not problems,
+                                             "; ".join(problems) or "holds"))
+    return results
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "N/A"
+    if isinstance(value, float) and math.isnan(value):
+        return "n/a"
+    return f"{value:+.1f}" if isinstance(value, (int, float)) else str(value)
+
+
+def _table(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
+    m = scenario.matrix
+    if m is None or m.metric is None:
+        return []
+    by_cell = {(o.row, o.column): o for o in outcomes}
+    cols = list(m.columns)
+    lines = [f"### {m.metric}: ours (thesis)", "",
+             "| case | " + " | ".join(c or "value" for c in cols) + " |",
+             "|---|" + "---|" * len(cols)]
+    for row in m.rows:
+        cells = []
+        for col in cols:
+            o = by_cell.get((row, col))
+            ours = None if o is None else o.metrics.get(m.metric)
+            if o is not None and not o.complete:
+                ours_txt = f"{_fmt(ours)} (incomplete)"
+            else:
+                ours_txt = _fmt(ours)
+            thesis = m.thesis.get(row, {}).get(col)
+            cells.append(f"{ours_txt} ({_fmt(thesis)})")
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def discussion(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
+    """Generated remarks on every difference between our table and the thesis's."""
+    m = scenario.matrix
+    notes: list[str] = []
+    if m is not None and m.metric is not None and m.thesis:
+        by_cell = {(o.row, o.column): o.metrics.get(m.metric) for o in outcomes}
+        for col in m.columns:
+            pairs = [(row, by_cell.get((row, col)), m.thesis.get(row, {}).get(col))
+                     for row in m.rows]
+            pairs = [(r, o, t) for r, o, t in pairs
+                     if o is not None and t is not None and not math.isnan(o)]
+            for row, ours, thesis in pairs:
+                if (ours > 0) != (thesis > 0) and abs(thesis) > 0:
+                    side = "outside" if ours > 0 else "inside"
+                    notes.append(f"{row} at {col or 'this case'}: we track on the {side} of the "
+                                 f"path ({ours:+.1f} mm), the thesis on the other side "
+                                 f"({thesis:+.1f} mm).")
+                elif abs(ours - thesis) > max(2.0, 0.5 * abs(thesis)):
+                    notes.append(f"{row} at {col or 'this case'}: {ours:+.1f} mm vs the thesis's "
+                                 f"{thesis:+.1f} mm (same side, magnitude differs by "
+                                 f"{abs(ours) - abs(thesis):+.1f} mm).")
+            if len(pairs) >= 2:
+                ours_order = [r for r, o, _ in sorted(pairs, key=lambda p: abs(p[1]))]
+                thesis_order = [r for r, _, t in sorted(pairs, key=lambda p: abs(p[2]))]
+                verdict = "the same as" if ours_order == thesis_order else "different from"
+                notes.append(f"{col or 'Ranking'}: best to worst by |error| we find "
+                             f"{' < '.join(ours_order)}; this is {verdict} the thesis "
+                             f"({' < '.join(thesis_order)}).")
+    failed = [o for o in outcomes if not o.complete]
+    for o in failed:
+        notes.append(f"Case {o.label} did not complete: {o.error}. Its numbers cover the part "
+                     f"that ran.")
+    return notes + list(scenario.notes)
+
+
+def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOutcome],
+                 expectations: list[ExpectationResult], plots: list[pathlib.Path],
+                 metadata: dict) -> tuple[pathlib.Path, pathlib.Path]:
+    """Write DIR/metrics.json and DIR/report.md (atomically); return both paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    complete = all(o.complete for o in outcomes)
+    data = {
+        "scenario": scenario.name, "complete": complete, "metadata": metadata,
+        "cases": [{"row": o.row, "column": o.column, "label": o.label, "metrics": o.metrics,
+                   "complete": o.complete, "error": o.error, "wall_time_s": o.wall_time}
+                  for o in outcomes],
+        "expectations": [{"metric": r.expectation.metric, "case": r.case, "value": r.value,
+                          "passed": r.passed, "reason": r.reason,
+                          "thesis": r.expectation.thesis} for r in expectations],
+    }
+    if scenario.matrix is not None:
+        data["thesis_table"] = scenario.matrix.thesis
+    lines = [f"# {scenario.name}", ""]
+    if not complete:
+        lines += ["**INCOMPLETE RUN**: at least one case failed; see below.", ""]
+    if scenario.description:
+        lines += [scenario.description, ""]
+    if scenario.thesis:
+        lines += [f"Reproduces: {scenario.thesis}", ""]
+    lines += _table(scenario, outcomes)
+    lines += ["## Metrics per case", ""]
+    names = sorted({k for o in outcomes for k in o.metrics})
+    if names:
+        lines += ["| case | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for o in outcomes:
+            vals = [f"{o.metrics[k]:.6g}" if k in o.metrics else "" for k in names]
+            lines.append(f"| {o.label}{'' if o.complete else ' (incomplete)'} | "
+                         + " | ".join(vals) + " |")
+        lines.append("")
+    if expectations:
+        lines += ["## Expectations", "", "| metric | case | ours | thesis | verdict |",
+                  "|---|---|---|---|---|"]
+        for r in expectations:
+            value = "" if r.value is None else f"{r.value:.6g}"
+            thesis = "" if r.expectation.thesis is None else f"{r.expectation.thesis:g}"
+            verdict = "holds" if r.passed else f"violated ({r.reason})"
+            lines.append(f"| {r.expectation.metric} | {r.case} | {value} | {thesis} | "
+                         f"{verdict} |")
+        lines.append("")
+    notes = discussion(scenario, outcomes)
+    if notes:
+        lines += ["## Differences from the thesis and discussion", ""]
+        lines += [f"- {n}" for n in notes] + [""]
+    if plots:
+        lines += ["## Figures", ""]
+        lines += [f"![{p.stem}]({os.path.relpath(p, folder)})" for p in plots] + [""]
+    timing = next((o.timing for o in outcomes if o.timing), [])
+    if timing:
+        lines += ["## Interface timing (effective, per connection)", "",
+                  "| connection | " + " | ".join(k for k in timing[0] if k != "connection")
+                  + " |", "|---|" + "---|" * (len(timing[0]) - 1)]
+        for row in timing:
+            lines.append(f"| {row['connection']} | "
+                         + " | ".join(str(v) for k, v in row.items() if k != "connection")
+                         + " |")
+        lines.append("")
+    lines += ["## Run", "", "```", json.dumps(metadata, indent=2, default=str), "```", ""]
+    return (_atomic_write(folder / "metrics.json", json.dumps(data, indent=2, default=str)),
+            _atomic_write(folder / "report.md", "\n".join(lines)))
+
+
+def _atomic_write(path: pathlib.Path, text: str) -> pathlib.Path:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+    return path
