@@ -48,7 +48,12 @@ def _axes_time(ax, spec: Plot, results: Mapping[str, Series]) -> None:
 
 
 def _axes_phase(ax, spec: Plot, results: Mapping[str, Series]) -> None:
-    _axes_time(ax, spec, results)
+    if spec.reference is None:
+        _axes_time(ax, spec, results)
+    else:  # error coordinates e = r - x, de/dt = -dx/dt
+        for label, res in results.items():
+            for ysig in spec.y:
+                ax.plot(spec.reference - res[spec.x], -res[ysig], lw=1.2, label=label)
     if spec.surface_slope is not None:
         lo, hi = ax.get_xlim()
         e = np.linspace(lo, hi, 2)
@@ -74,6 +79,9 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path) -> pat
         ax.set_xlabel("time [s]" if spec.kind == "time" and spec.x in (None, "time")
                       else (spec.x or ""))
         ax.set_ylabel(", ".join(spec.y))
+        if spec.kind == "phase" and spec.reference is not None:
+            ax.set_xlabel(f"e = {spec.reference:g} - {spec.x}")
+            ax.set_ylabel(f"de/dt = -{spec.y[0]}")
     for ax, zoom in zip(axes[0][1:], spec.zoom):
         ax.set_aspect("auto")
         ax.set_xlim(*zoom.xlim)

@@ -137,6 +137,8 @@ class Plot(_Strict):
     y: list[str] = Field(default_factory=list)
     surface_slope: float | None = Field(None, description="lambda of s = lambda e + de/dt, "
                                                           "drawn on phase portraits")
+    reference: float | None = Field(None, description="phase plots: draw the error coordinates "
+                                                      "e = reference - x, de/dt = -y")
     zoom: list[Zoom] = Field(default_factory=list)
     circle: tuple[float, float, float] | None = Field(
         None, description="reference circle (x_c, y_c, R) in m drawn on path plots")

@@ -1,0 +1,57 @@
+# DC motor position control, thesis 4.8 (Figs 4.18-4.24): P, PD and energy-based SMC on the
+# Table 4.1 motor (b = 0.01 N m s/rad, see errata) with a 24 V supply.
+name: motor_step
+description: >
+  Position step of 20 rad on the Table 4.1 DC motor (first-order model, L_a = 0) under P
+  (k = 17.16 and the critically damped 2.17), PD (Ziegler-Nichols kp = 22, kd = 0.04; kd = 0.3)
+  and SMC with lambda = 15.42, 110 and 150 1/s and the energy-based gains k = T_m lambda^2/2 + lambda
+  (4.34). The armature voltage is limited to +-24 V.
+thesis: "Section 4.8, Figs 4.18-4.24, Table 4.1, (4.34)-(4.50)"
+components:
+  motor:
+    block: dc_motor
+    level: first_order
+  controller:
+    block: position_controller
+    level: smc
+    parameters: {lambda: 110.0, eta: 218.9, u_max: 24.0}
+stimuli:
+  reference: {type: step, initial: 0.0, final: 20.0, time: 0.0, unit: rad}
+connections:
+  - {from: reference.y, to: controller.r}
+  - {from: motor.flange.phi, to: controller.y}
+  - {from: motor.flange.w, to: controller.y_dot}
+  - {from: controller.u, to: motor.pin.v}
+experiment:
+  stop: 1.5
+  step: 0.0001
+  record_step: 0.0005
+record: [motor.flange.phi, motor.flange.w, controller.u, controller.s, motor.pin.i]
+metrics:
+  - {name: rise_time, kind: rise_time, signal: motor.flange.phi, reference: 20.0}
+  - {name: settling_time, kind: settling_time, signal: motor.flange.phi, reference: 20.0}
+  - {name: overshoot, kind: overshoot, signal: motor.flange.phi, reference: 20.0}
+  - {name: chattering, kind: chattering, signal: controller.u}
+  - {name: control_effort, kind: control_effort, signal: controller.u}
+  - {name: electrical_energy, kind: energy, signal: controller.u, signal_y: motor.pin.i}
+matrix:
+  metric: settling_time
+  rows:
+    "P k=17.16": {components.controller.level: p, components.controller.parameters: {kp: 17.16, u_max: 24.0}}
+    "P k=2.17 (critical)": {components.controller.level: p, components.controller.parameters: {kp: 2.17, u_max: 24.0}}
+    "PD ZN 22/0.04": {components.controller.level: pd, components.controller.parameters: {kp: 22.0, kd: 0.04, u_max: 24.0}}
+    "PD 22/0.3": {components.controller.level: pd, components.controller.parameters: {kp: 22.0, kd: 0.3, u_max: 24.0}}
+    "SMC lambda=15.42": {components.controller.parameters: {lambda: 15.42, eta: 17.56, u_max: 24.0}}
+    "SMC lambda=110": {components.controller.parameters: {lambda: 110.0, eta: 218.9, u_max: 24.0}}
+    "SMC lambda=150": {components.controller.parameters: {lambda: 150.0, eta: 352.5, u_max: 24.0}}
+expectations:
+  - {metric: overshoot, case: "SMC lambda=110", max: 0.001, note: "4.8.2: no overshoot at the optimum slope"}
+  - {metric: settling_time, case: "SMC lambda=110", less_than: "P k=2.17 (critical)", note: "4.8.2: SMC settles faster than the critically damped P controller"}
+  - {metric: overshoot, case: "SMC lambda=150", min: 0.0, note: "4.8.2: beyond the optimum the response overshoots slightly"}
+plots:
+  - {name: motor_response, title: "Motor angle (Figs 4.19, 4.21, 4.23, 4.24)", y: [motor.flange.phi]}
+  - {name: motor_phase, kind: phase, title: "Phase portrait in error coordinates (Figs 4.18, 4.20, 4.22)", x: motor.flange.phi, y: [motor.flange.w], reference: 20.0, surface_slope: 110.0}
+  - {name: motor_voltage, title: "Armature voltage", y: [controller.u]}
+notes:
+  - "The SMC gains use the energy relation k = T_m lambda^2/2 + lambda (4.34) with T_m = 0.0181 s: 17.56 at lambda = 15.42 (the thesis prints 17.16, see errata), 218.9 at 110 and 352.5 at 150."
+  - "The step amplitude (20 rad) is ours: the thesis does not state it; 20 rad covers the 11.15 rad reaching phase and the 10 rad sliding phase of Fig 4.17."
