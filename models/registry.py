@@ -14,6 +14,7 @@ from models.block import Block
 #: Modules that define blocks; importing them fills the registry.
 SUBSYSTEM_MODULES = (
     "models.motor",
+    "models.drive",
 )
 
 _FACTORIES: dict[str, dict[str, Callable[..., Block]]] = {}
