@@ -1,0 +1,28 @@
+"""Sliding surfaces and switched gains shared by every sliding-mode controller.
+
+Switching-gain convention (fixed for all SMCs of the project): a switched gain k_i takes +eta_i
+when s_i e_i > 0 and -eta_i when s_i e_i < 0, as in (5.8)-(5.9), (6.7)-(6.8) and the linear
+feedback with switched gains (B.28). The term k_i e_i is therefore
+
+    k_i e_i = eta_i sign(s_i) |e_i|,
+
+and with the boundary layer (6.20) sign(s_i) becomes sat(s_i / phi) (phi = 0: the pure relay).
+For the hyper surface s = s1 + s2 (5.28)/(6.25) every term uses the same s:
+k_i e_i = eta_i sat(s / phi) |e_i| ((6.27)-(6.28)); (6.26) is read with the errors e_p, e_theta
+in place of x, theta (errata).
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from models.block import saturation
+
+
+def sliding_surface(slope: ca.SX, error: ca.SX, error_rate: ca.SX) -> ca.SX:
+    """Linear sliding surface s = lambda e + de/dt ((4.18), (5.5)-(5.6), (6.3)-(6.4))."""
+    return slope * error + error_rate
+
+
+def switched_term(eta: ca.SX, surface: ca.SX, error: ca.SX, boundary_layer: ca.SX) -> ca.SX:
+    """The switched-gain term k e = eta sat(s/phi) |e| (see the module docstring)."""
+    return eta * saturation(surface, boundary_layer) * ca.fabs(error)
