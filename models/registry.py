@@ -15,6 +15,13 @@ from models.block import Block
 SUBSYSTEM_MODULES = (
     "models.motor",
     "models.drive",
+    "models.pendulum",
+    "models.plants",
+    "models.controllers.position",
+    "models.controllers.pendulum",
+    "models.controllers.path",
+    "models.controllers.kinematics",
+    "models.controllers.speed_loop",
 )
 
 _FACTORIES: dict[str, dict[str, Callable[..., Block]]] = {}
