@@ -22,6 +22,8 @@ SUBSYSTEM_MODULES = (
     "models.controllers.path",
     "models.controllers.kinematics",
     "models.controllers.speed_loop",
+    "models.path",
+    "models.planner",
 )
 
 _FACTORIES: dict[str, dict[str, Callable[..., Block]]] = {}
