@@ -1,0 +1,190 @@
+"""Energy-based SMC gains (thesis 4.5): inertia, damping and stiffness of a sliding coordinate.
+
+For a coordinate ``q`` of a block with rate ``q_dot`` (``der(q) == q_dot``) and an input ``u``,
+the block's ODE is linearised at an operating point (CasADi Jacobians) and the row of
+``der(q_dot)`` is written as
+
+    beta q'' + Gamma q' + alpha q = c u + (coupling terms)            (4.12)/(4.13)
+
+The coefficients follow from one *normalisation*, the choice of the factor the row is multiplied
+by; the thesis uses two:
+
+* ``"input"``: ``|c| = 1``, the equation in the physical effort units of the input (force or
+  torque per unit input). This is how (5.1)/(5.2) give (5.12)/(5.13): beta_1 = M for the cart,
+  beta_2 = M l and alpha_2 = (M + m) g for the pendulum, and (3.12)/(3.13) give (6.11)/(6.12).
+* ``"damping"``: ``Gamma = 1``. This is how the motor (4.32) T_m th'' + th' = K_m e_a gives
+  (4.33): beta = T_m, Gamma = 1, alpha = 0, with c = K_m.
+* ``"inertia"``: ``beta = 1`` (the acceleration form, for completeness).
+
+The gain relation (4.20) is then k(lambda) = beta lambda^2 / 2 + Gamma lambda + alpha / 2.
+The thesis applies it with the *magnitude* of the stiffness (the inverted pendulum's alpha_2 is a
+negative, destabilising stiffness -(M + m) g; (5.13) uses +(M + m) g); ``stiffness="signed"``
+gives the other reading.
+
+States whose dynamics are much faster than the coordinate's (the armature current of the
+``armature`` motor) can be eliminated by their quasi-steady state (``eliminate=("i_a",)``):
+``der(i) = 0`` is solved for ``i`` before the row is read.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import sympy as sp
+
+from models.block import Block
+from models.design.symbolic import LinearModel, formula, linear_model
+from models.errors import InputError
+
+NORMALISATIONS = ("input", "damping", "inertia")
+LAMBDA = sp.Symbol("lambda", positive=True)
+
+
+@dataclass(frozen=True)
+class EnergyCoefficients:
+    """beta, Gamma, alpha and the input gain c of one coordinate, as formulas and numbers."""
+
+    block: str
+    coordinate: str
+    rate: str
+    input: str
+    normalisation: str
+    beta: sp.Expr
+    Gamma: sp.Expr
+    alpha: sp.Expr
+    input_gain: sp.Expr
+    coupling: dict[str, sp.Expr]
+    model: LinearModel = field(repr=False)
+
+    def value(self, name: str) -> float:
+        """Numeric value of "beta", "Gamma", "alpha" or "input_gain" at nominal parameters."""
+        return self.model.value(getattr(self, name))
+
+    def describe(self) -> dict:
+        """JSON-ready formulas and values."""
+        out = {"coordinate": self.coordinate, "rate": self.rate, "input": self.input,
+               "normalisation": self.normalisation}
+        for name in ("beta", "Gamma", "alpha", "input_gain"):
+            out[name] = {"formula": formula(getattr(self, name)), "value": self.value(name)}
+        out["coupling"] = {k: {"formula": formula(v), "value": self.model.value(v)}
+                           for k, v in self.coupling.items()}
+        return out
+
+
+def _eliminate(model: LinearModel, fast: Sequence[str]) -> LinearModel:
+    """Quasi-steady-state reduction: solve der(fast) = 0 for the fast states."""
+    unknown = [s for s in fast if s not in model.states]
+    if unknown:
+        raise InputError(f"eliminate: {model.block.name}/{model.block.level} has no states "
+                         f"{unknown}; its states are {list(model.states)}")
+    f_idx = [model.states.index(s) for s in fast]
+    s_idx = [i for i in range(len(model.states)) if i not in f_idx]
+    A, B = model.A, model.B
+    A_ff = A.extract(f_idx, f_idx)
+    if A_ff.det() == 0:
+        raise InputError(f"eliminate: the states {list(fast)} have no quasi-steady state "
+                         "(their Jacobian block is singular)")
+    inv = A_ff.inv()
+    A_r = A.extract(s_idx, s_idx) - A.extract(s_idx, f_idx) * inv * A.extract(f_idx, s_idx)
+    B_r = (B.extract(s_idx, list(range(B.cols)))
+           - A.extract(s_idx, f_idx) * inv * B.extract(f_idx, list(range(B.cols))))
+    return LinearModel(model.block, A_r.applyfunc(sp.simplify), B_r.applyfunc(sp.simplify),
+                       tuple(model.states[i] for i in s_idx), model.inputs, model.symbols,
+                       model.nominal)
+
+
+def energy_coefficients(block: Block, coordinate: str, rate: str, input: str,
+                        normalisation: str = "input",
+                        at: Mapping[str, float] | None = None,
+                        parameters: Mapping[str, float] | None = None,
+                        eliminate: Sequence[str] = ()) -> EnergyCoefficients:
+    """Match beta, Gamma, alpha of ``coordinate`` in ``block``'s linearised ODE (see module)."""
+    where = f"{block.name}/{block.level}"
+    if normalisation not in NORMALISATIONS:
+        raise InputError(f"energy coefficients of {where}: normalisation '{normalisation}' "
+                         f"is not one of {NORMALISATIONS}")
+    model = linear_model(block, at, parameters)
+    if eliminate:
+        model = _eliminate(model, eliminate)
+    for name, group in ((coordinate, model.states), (rate, model.states),
+                        (input, model.inputs)):
+        if name not in group:
+            raise InputError(f"energy coefficients of {where}: '{name}' is not one of "
+                             f"{list(group)}")
+    q, r, u = model.states.index(coordinate), model.states.index(rate), model.inputs.index(input)
+    kinematic = sp.simplify(model.A.row(q) - sp.eye(len(model.states)).row(r))
+    if any(kinematic) or any(model.B.row(q)):
+        raise InputError(f"energy coefficients of {where}: der({coordinate}) is not "
+                         f"{rate}; name a coordinate and the state that is its rate")
+    a_q, a_v, b_u = (sp.simplify(e) for e in (model.A[r, q], model.A[r, r], model.B[r, u]))
+    if b_u == 0:
+        direct = [s for i, s in enumerate(model.states) if model.B[i, u] != 0]
+        raise InputError(f"energy coefficients of {where}: input '{input}' does not act on "
+                         f"der({rate}) directly; eliminate the faster states {direct} by "
+                         "their quasi-steady state (eliminate=...)")
+    sign = (lambda e: 1 if model.value(e) > 0 else -1)
+    if normalisation == "input":
+        factor = 1 / (sign(b_u) * b_u)
+    elif normalisation == "damping":
+        if a_v == 0:
+            raise InputError(f"energy coefficients of {where}: '{coordinate}' has no damping, "
+                             "the 'damping' normalisation (Gamma = 1) does not apply")
+        factor = 1 / (sign(-a_v) * -a_v)
+    else:
+        factor = sp.Integer(1)
+    coupling = {s: sp.simplify(-model.A[r, j] * factor) for j, s in enumerate(model.states)
+                if j not in (q, r) and model.A[r, j] != 0}
+    coupling |= {f"input {name}": sp.simplify(model.B[r, j] * factor)
+                 for j, name in enumerate(model.inputs) if j != u and model.B[r, j] != 0}
+    return EnergyCoefficients(
+        block=where, coordinate=coordinate, rate=rate, input=input,
+        normalisation=normalisation, beta=sp.simplify(factor),
+        Gamma=sp.simplify(-a_v * factor), alpha=sp.simplify(-a_q * factor),
+        input_gain=sp.simplify(b_u * factor), coupling=coupling, model=model)
+
+
+@dataclass(frozen=True)
+class GainRelation:
+    """k(lambda) of (4.20) for one sliding surface s = lambda q + q'."""
+
+    coefficients: EnergyCoefficients
+    stiffness: str
+    expr: sp.Expr  # in LAMBDA and the parameter symbols
+
+    def k(self, slope: float) -> float:
+        """Switching gain magnitude for surface slope ``slope`` (1/s)."""
+        return self.coefficients.model.value(self.expr.subs(LAMBDA, slope))
+
+    def slope(self, gain: float) -> float:
+        """The positive slope whose gain is ``gain`` (inverse of :meth:`k`)."""
+        m = self.coefficients.model
+        numeric = self.expr.subs({m.symbols[k]: v for k, v in m.nominal.items()})
+        roots = [complex(r) for r in sp.solve(sp.Eq(numeric, gain), LAMBDA)]
+        positive = sorted(r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0)
+        if not positive:
+            raise ValueError(f"no positive slope gives the gain {gain}")
+        return positive[0]
+
+    def numeric_formula(self, digits: int = 4) -> str:
+        """k(lambda) with the parameter values inserted, e.g. '0.009035*lambda**2 + lambda'."""
+        m = self.coefficients.model
+        numeric = sp.expand(self.expr.subs({m.symbols[k]: v for k, v in m.nominal.items()}))
+        return sp.sstr(numeric.evalf(digits)).replace("1.0*lambda", "lambda")
+
+    def describe(self) -> dict:
+        """JSON-ready relation."""
+        return {"surface": f"s = lambda*{self.coefficients.coordinate} + "
+                           f"{self.coefficients.rate}",
+                "stiffness": self.stiffness, "k(lambda)": formula(self.expr),
+                "k(lambda) numeric": self.numeric_formula()}
+
+
+def gain_relation(coefficients: EnergyCoefficients, stiffness: str = "magnitude") -> GainRelation:
+    """(4.20) k = beta lambda^2/2 + Gamma lambda + alpha/2, alpha by magnitude (thesis) or signed."""
+    if stiffness not in ("magnitude", "signed"):
+        raise InputError(f"gain relation: stiffness '{stiffness}' is not 'magnitude' or 'signed'")
+    alpha = coefficients.alpha
+    if stiffness == "magnitude" and coefficients.model.value(alpha) < 0:
+        alpha = -alpha
+    expr = coefficients.beta * LAMBDA**2 / 2 + coefficients.Gamma * LAMBDA + alpha / 2
+    return GainRelation(coefficients, stiffness, sp.expand(expr))
