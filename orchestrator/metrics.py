@@ -12,7 +12,9 @@ Definitions (stated so the numbers can be checked by hand):
   (distance from the centre) - R, in mm, positive outside the path;
 * convergence time: first time after which |error| stays below a band (region A of the figures);
 * chattering: total variation of the control signal per second, TV(u)/T, in units of u per s;
-* control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v).
+* control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v);
+* fitted radius: least-squares circle through the (x, y) path over the final window (Kasa fit);
+* max_abs / final_value: max |y| and mean y over the final window.
 """
 from __future__ import annotations
 
@@ -116,3 +118,27 @@ def control_effort(t: np.ndarray, u: np.ndarray) -> float:
 def energy(t: np.ndarray, u: np.ndarray, v: np.ndarray | None = None) -> float:
     """Integral of u*v dt (e.g. voltage*current -> J); of u^2 dt when ``v`` is None."""
     return float(np.trapezoid(u * (u if v is None else v), t))
+
+
+def max_abs(t: np.ndarray, y: np.ndarray, window: float | None = None) -> float:
+    """max |y| over the final ``window`` s (the whole run when None)."""
+    mask = np.ones_like(t, dtype=bool) if window is None else _final(t, window)
+    return float(np.max(np.abs(y[mask])))
+
+
+def final_value(t: np.ndarray, y: np.ndarray, window: float | None = None) -> float:
+    """Mean of y over the final ``window`` s (default: last 10 % of the run)."""
+    return float(np.mean(y[_final(t, window)]))
+
+
+def fitted_radius(t: np.ndarray, x: np.ndarray, y: np.ndarray,
+                  window: float | None = None) -> float:
+    """Radius in m of the least-squares circle through the path over the final window.
+
+    Kasa's algebraic fit: x^2 + y^2 = 2 a x + 2 b y + c, R = sqrt(c + a^2 + b^2).
+    """
+    mask = _final(t, window)
+    xs, ys = x[mask], y[mask]
+    design = np.column_stack([2 * xs, 2 * ys, np.ones_like(xs)])
+    (a, b, c), *_ = np.linalg.lstsq(design, xs**2 + ys**2, rcond=None)
+    return float(np.sqrt(c + a**2 + b**2))

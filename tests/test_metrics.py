@@ -85,3 +85,14 @@ def test_convergence_time_of_decaying_error():
     err = 0.1 * np.exp(-T / TAU)
     assert metrics.convergence_time(T, err, 0.001) == pytest.approx(TAU * math.log(100),
                                                                     abs=2e-4)
+
+
+def test_fitted_radius_of_an_arc_and_windowed_amplitudes():
+    t = np.linspace(0, 10, 2001)
+    phi = 0.3 * t
+    x, y = 1.0 + 3.81 * np.sin(phi), 2.0 - 3.81 * np.cos(phi)
+    assert metrics.fitted_radius(t, x, y, window=4.0) == pytest.approx(3.81, rel=1e-9)
+    decaying = np.exp(-t) * np.sin(5 * t)
+    assert metrics.max_abs(t, decaying) == pytest.approx(np.max(np.abs(decaying)))
+    assert metrics.max_abs(t, decaying, window=2.0) < 1e-3
+    assert metrics.final_value(t, 2 + decaying, window=2.0) == pytest.approx(2.0, abs=1e-3)
