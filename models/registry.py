@@ -24,6 +24,7 @@ SUBSYSTEM_MODULES = (
     "models.controllers.speed_loop",
     "models.path",
     "models.planner",
+    "models.vision",
 )
 
 _FACTORIES: dict[str, dict[str, Callable[..., Block]]] = {}
