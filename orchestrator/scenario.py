@@ -42,6 +42,8 @@ class Component(_Strict):
     start: dict[str, float] = Field(default_factory=dict,
                                     description="start values of states (and unconnected inputs)")
     step: float | None = Field(None, gt=0, description="communication step in s")
+    solver: Literal["rk4", "cvodes"] = "rk4"
+    substeps: int = Field(1, ge=1, description="RK4 sub-steps per communication step")
 
     @model_validator(mode="after")
     def _one_source(self) -> "Component":

@@ -18,7 +18,6 @@ components:
     block: vision
     level: delayed
     parameters: {T_frame: 0.1, T_delay: 0.5}
-    start: {x: 0.0, y: -0.1}
   planner:
     block: planner
     level: cubic

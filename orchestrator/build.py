@@ -1,0 +1,97 @@
+"""From a validated scenario to a :class:`~orchestrator.system.System` (the scenario's meaning).
+
+Every error raised while resolving names (unknown block, level, parameter, port, unit mismatch,
+bad timing) is re-raised as an :class:`InputError` that names the scenario file, the line and the
+key path where the offending item is written.
+"""
+from __future__ import annotations
+
+import contextlib
+import pathlib
+from typing import Iterator
+
+from models.errors import InputError
+from orchestrator.scenario import Scenario, SourceMap
+from orchestrator.stimuli import stimulus_block
+from orchestrator.system import System, split_address
+
+
+@contextlib.contextmanager
+def located(sources: SourceMap, path: tuple) -> Iterator[None]:
+    """Prefix InputErrors raised inside with the file, line and key path of ``path``."""
+    try:
+        yield
+    except InputError as exc:
+        file, line = sources.locate(path)
+        where = f"{file}: line {line}" if line else file
+        key = ".".join(str(p) for p in path)
+        raise InputError(f"{where}: key '{key}': {exc}") from None
+
+
+def build_system(scenario: Scenario, sources: SourceMap | None = None,
+                 folder: pathlib.Path | None = None) -> System:
+    """The system a scenario describes: components, stimuli and connections."""
+    sources = sources or SourceMap()
+    folder = folder or pathlib.Path.cwd()
+    exp = scenario.experiment
+    system = System(scenario.name)
+    for name, comp in scenario.components.items():
+        with located(sources, ("components", name)):
+            step = comp.step or exp.step
+            if comp.block is not None:
+                system.add_block(name, comp.block, comp.level, parameters=comp.parameters,
+                                 start=comp.start, step=step, options=comp.options,
+                                 solver=comp.solver, substeps=comp.substeps)
+            else:
+                fmu = pathlib.Path(comp.fmu)
+                fmu = fmu if fmu.is_absolute() else folder / fmu
+                system.add_fmu(name, str(fmu), parameters=comp.parameters, start=comp.start,
+                               step=step)
+    for name, stim in scenario.stimuli.items():
+        with located(sources, ("stimuli", name)):
+            system.add_block(name, stimulus_block(name, stim), step=exp.step)
+    for i, con in enumerate(scenario.connections):
+        with located(sources, ("connections", i)):
+            hold = "zoh" if con.extrapolation == "hold" else "linear"
+            if con.connect is not None:
+                system.connect(con.connect[0], con.connect[1], delay=con.delay, hold=hold)
+            else:
+                system.connect(con.source, con.target, delay=con.delay, hold=hold,
+                               scale=1.0 if con.scale is None else con.scale,
+                               offset=con.offset)
+    _check_signals(scenario, system, sources)
+    return system
+
+
+def signal_exists(system: System, address: str) -> None:
+    """InputError unless ``address`` names an output or input port of a component."""
+    comp, port = split_address(address)
+    system.component(comp).port(port)
+
+
+def _check_signals(scenario: Scenario, system: System, sources: SourceMap) -> None:
+    for i, name in enumerate(scenario.record):
+        with located(sources, ("record", i)):
+            signal_exists(system, name)
+    for i, metric in enumerate(scenario.metrics):
+        for key in ("signal", "signal_y"):
+            value = getattr(metric, key)
+            if value is not None:
+                with located(sources, ("metrics", i, key)):
+                    signal_exists(system, value)
+    for i, plot in enumerate(scenario.plots):
+        for j, name in enumerate(([plot.x] if plot.x not in (None, "time") else []) + plot.y):
+            with located(sources, ("plots", i, "y" if j or plot.x in (None, "time") else "x")):
+                signal_exists(system, name)
+
+
+def recorded_signals(scenario: Scenario, system: System) -> list[str]:
+    """Signals to record: the scenario's list plus every signal a metric or plot needs."""
+    wanted = list(scenario.record)
+    if not wanted:
+        wanted = [f"{c.name}.{p.name}" for c in system.components.values() for p in c.outputs]
+    for metric in scenario.metrics:
+        wanted += [s for s in (metric.signal, metric.signal_y) if s]
+    for plot in scenario.plots:
+        wanted += ([plot.x] if plot.x not in (None, "time") else []) + list(plot.y)
+    return list(dict.fromkeys(wanted))
