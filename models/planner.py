@@ -18,11 +18,16 @@ delivered goal. Between samples it outputs, from the current estimate in the pla
 (x_v, y_v, theta_v):
 
 * ``e_p`` = f(x_v) - y_v [m]: lateral offset of the path, positive when it is to the vehicle's
-  left (the y-difference in the vehicle's local frame, 6.4);
+  left (the y-difference in the vehicle's local frame, thesis section 6.4);
 * ``e_theta`` = atan f'(x_v) - theta_v [rad]: path tangent heading minus vehicle heading;
 * ``e_p_dot``, ``e_theta_dot``: their exact time derivatives for a pose moving with
   ``estimate.V`` and ``estimate.yaw_rate`` (x_v' = V cos theta_v, y_v' = V sin theta_v);
 * ``curvature`` = 1/rho of (6.5) at x_v [1/m], signed (positive turning left).
+
+The offsets are measured in the plan frame (the vehicle turns little within one frame). Guards
+for the symbolic re-plan: the goal's abscissa in the vehicle frame is raised to at least
+``min_goal_distance`` and its relative heading clipped to +-``max_goal_heading``, so that (6.1)
+always exists.
 
 Right after a re-plan e_p = e_theta = 0 (the path starts at the estimated pose); the recovery is
 steered by the feed-forward V/rho of (6.6), and the errors measure how the vehicle leaves the
