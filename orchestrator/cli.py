@@ -15,6 +15,8 @@ from models.errors import InputError, SimulationFailure
 #: sub-command name -> module implementing it
 COMMAND_MODULES = {
     "blocks": "orchestrator.commands.blocks",
+    "check": "orchestrator.commands.check",
+    "run": "orchestrator.commands.run",
 }
 
 

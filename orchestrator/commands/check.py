@@ -1,0 +1,26 @@
+"""``smcosim check SCENARIO.yaml``: validate a scenario (schema, names, ports, units, timing)."""
+from __future__ import annotations
+
+import argparse
+
+from orchestrator.build import build_system
+from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
+from orchestrator.scenario import cases
+
+HELP = "validate a scenario without running it (exit 0 valid, 2 invalid)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the command."""
+    add_scenario_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the scenario and build the system of every case."""
+    scenario, sources, folder = load_from_args(args)
+    expanded = cases(scenario)
+    for _, _, case in expanded:
+        system = build_system(case, sources, folder)
+    print(f"{args.scenario}: valid: {len(expanded)} case(s), {len(system.components)} "
+          f"components, {len(system.connections)} connections")
+    return 0

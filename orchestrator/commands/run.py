@@ -1,0 +1,29 @@
+"""``smcosim run SCENARIO.yaml [-o DIR] [--set K=V ...]``: run a scenario and write its report."""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
+from orchestrator.runner import run_scenario
+
+HELP = "run a scenario: results, metrics.json, report.md and plots in DIR"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the command."""
+    add_scenario_arguments(parser)
+    parser.add_argument("-o", "--output", default=None,
+                        help="output folder (default: results/<scenario name>)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    """0 when every case completed, 1 when a case failed (its partial results are kept)."""
+    scenario, sources, folder = load_from_args(args)
+    out = pathlib.Path(args.output or pathlib.Path("results") / scenario.name)
+    complete = run_scenario(scenario, sources, folder, out, progress=not args.quiet)
+    print(f"report: {out / 'report.md'}" + ("" if complete else " (INCOMPLETE: a case failed)"),
+          file=sys.stderr)
+    return 0 if complete else 1

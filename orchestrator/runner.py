@@ -1,0 +1,140 @@
+"""Run a scenario end to end: every case, its metrics, expectations, plots and the report.
+
+Layout of the output folder ``DIR``::
+
+    DIR/results/<case>.csv, <case>.bin/.json ...  recorded signals of each case (see recording.py)
+    DIR/metrics.json                               metrics, expectations, completeness
+    DIR/report.md                                  the human-readable report
+    DIR/plots/<plot>[_<column>].png                figures (cases of a column overlaid)
+
+A case that fails keeps what it computed (marked incomplete); the other cases still run, the
+report is written, and :func:`run_scenario` returns False so the CLI exits with code 1.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import re
+import time
+from typing import Any
+
+import numpy as np
+
+from models.errors import SimulationFailure
+from orchestrator import metrics as M
+from orchestrator.build import build_system, recorded_signals
+from orchestrator.plots import draw
+from orchestrator.report import CaseOutcome, evaluate_expectations, write_report
+from orchestrator.scenario import Metric, Scenario, SourceMap, cases
+
+
+def slug(text: str) -> str:
+    """A file-name-safe version of a case label."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "run"
+
+
+def compute_metric(metric: Metric, result: Any) -> float:
+    """Evaluate one scenario metric on a result (time + signals)."""
+    t = np.asarray(result.time)
+    y = np.asarray(result[metric.signal])
+    kind = metric.kind
+    if kind in ("rise_time", "settling_time", "overshoot", "steady_state_error"):
+        ref = metric.reference if metric.reference is not None else float(y[-1])
+        if kind == "rise_time":
+            return M.rise_time(t, y, ref)
+        if kind == "settling_time":
+            return M.settling_time(t, y, ref, metric.tolerance)
+        if kind == "overshoot":
+            return M.overshoot(t, y, ref)
+        return M.steady_state_error(t, y, ref, metric.window)
+    if kind == "tracking_error_mm":
+        return M.tracking_error_mm(t, y, np.asarray(result[metric.signal_y]), metric.radius,
+                                   metric.center, metric.window)
+    if kind == "fitted_radius":
+        return M.fitted_radius(t, y, np.asarray(result[metric.signal_y]), metric.window)
+    if kind == "convergence_time":
+        return M.convergence_time(t, y, metric.tolerance)
+    if kind == "chattering":
+        return M.chattering(t, y)
+    if kind == "control_effort":
+        return M.control_effort(t, y)
+    if kind == "energy":
+        other = None if metric.signal_y is None else np.asarray(result[metric.signal_y])
+        return M.energy(t, y, other)
+    if kind == "max_abs":
+        return M.max_abs(t, y, metric.window)
+    return M.final_value(t, y, metric.window)
+
+
+def _metrics_of(scenario: Scenario, result: Any) -> dict[str, float]:
+    out = {}
+    for metric in scenario.metrics:
+        try:
+            out[metric.name] = compute_metric(metric, result)
+        except (KeyError, IndexError, ValueError, np.linalg.LinAlgError):
+            out[metric.name] = math.nan
+    return out
+
+
+def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
+             results_dir: pathlib.Path, label: str, progress: bool = True,
+             ) -> tuple[CaseOutcome, Any]:
+    """Build and run one case; returns its outcome and result (partial on failure)."""
+    system = build_system(scenario, sources, folder)
+    exp = scenario.experiment
+    started = time.perf_counter()
+    error, result, complete = None, None, True
+    try:
+        result = system.run(exp.stop, start_time=exp.start, master=exp.master,
+                            record=recorded_signals(scenario, system),
+                            record_step=exp.record_step, output=results_dir / slug(label),
+                            progress=progress)
+    except SimulationFailure as exc:
+        error, complete = str(exc), False
+        result = getattr(exc, "result", None)
+    wall = time.perf_counter() - started
+    values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
+    row_col = label.split(" / ", 1) + [""]
+    timing = list(getattr(result, "metadata", {}).get("connections", [])) if result else []
+    return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
+                       else "", values, complete, error, timing, wall), result
+
+
+def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
+                 out: pathlib.Path, progress: bool = True) -> bool:
+    """Run every case and write results, metrics.json, report.md and plots; True if complete."""
+    out.mkdir(parents=True, exist_ok=True)
+    outcomes: list[CaseOutcome] = []
+    results: dict[tuple[str, str], Any] = {}
+    for row, col, case in cases(scenario):
+        label = " / ".join(p for p in (row, col) if p) or scenario.name
+        outcome, result = run_case(case, sources, folder, out / "results", label, progress)
+        outcome.row, outcome.column = row, col
+        outcomes.append(outcome)
+        if result is not None:
+            results[row, col] = result
+    plots = _draw_plots(scenario, results, out / "plots")
+    expectations = evaluate_expectations(scenario, outcomes)
+    metadata = {"scenario": scenario.name, "cases": len(outcomes),
+                "wall_time_s": sum(o.wall_time for o in outcomes),
+                "expectations_passed": sum(r.passed for r in expectations),
+                "expectations_total": len(expectations)}
+    write_report(out, scenario, outcomes, expectations, plots, metadata)
+    return all(o.complete for o in outcomes)
+
+
+def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
+                folder: pathlib.Path) -> list[pathlib.Path]:
+    columns = list(dict.fromkeys(col for _, col in results))
+    drawn = []
+    for col in columns:
+        overlay = {(row or scenario.name): res for (row, c), res in results.items() if c == col}
+        for plot in scenario.plots:
+            name = plot.name if len(columns) == 1 else f"{plot.name}_{slug(col)}"
+            spec = plot.model_copy(update={"name": name,
+                                           "title": f"{plot.title} {col}".strip()})
+            try:
+                drawn.append(draw(spec, overlay, folder))
+            except KeyError:
+                continue  # a signal missing from a failed case's partial result
+    return drawn
