@@ -107,10 +107,16 @@ def test_goal_to_the_left_bends_the_path_left():
 
 
 def test_goal_behind_is_guarded():
+    """Goal 1 m behind, facing right: planned at 0.5 m ahead with the heading clipped to -1."""
     block = planner.cubic()
-    out = evaluate(block, POSE | {"goal.x": 1.0, "goal.y": 1.0, "goal.theta": 0.0},
-                   {"estimate.y": 2.05}, min_goal_distance=0.5, max_goal_heading=1.0)
-    assert all(math.isfinite(v) for v in out.values())
+    p = block.parameter_vector({"min_goal_distance": 0.5, "max_goal_heading": 1.0})
+    plan = POSE | {"goal.x": 1.0, "goal.y": 1.0, "goal.theta": 0.0}
+    z = block.functions["update"](0.0, [], block.discrete_start_vector(),
+                                  block.input_vector(plan), p)
+    coefficients = np.array(z).ravel()[block.index("discrete_states", "plan.a0"):]
+    np.testing.assert_allclose(coefficients,
+                               planner.cubic_coefficients(0.0, 0.0, 0.0, 0.5, 0.0, -1.0),
+                               atol=1e-12)
 
 
 def trajectory(t):
