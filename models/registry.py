@@ -15,6 +15,7 @@ from models.block import Block
 SUBSYSTEM_MODULES = (
     "models.motor",
     "models.drive",
+    "models.vehicle",
     "models.pendulum",
     "models.plants",
     "models.controllers.position",
