@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
-from typing import Iterable, Mapping
+from typing import Callable, Iterable, Mapping
 
 import casadi as ca
 import numpy as np
@@ -90,7 +90,8 @@ class Block:
                  inputs: tuple[Variable, ...], outputs: tuple[Variable, ...],
                  parameters: tuple[Variable, ...], t: ca.SX, x: ca.SX, z: ca.SX, u: ca.SX,
                  p: ca.SX, ode: ca.SX, output: ca.SX, update: ca.SX,
-                 sample_period: str | None, connectors: tuple[Connector, ...]):
+                 sample_period: str | None, connectors: tuple[Connector, ...],
+                 checks: tuple[Callable[["Block", None], None], ...] = ()):
         self.name = name
         self.level = level
         self.description = description
@@ -103,6 +104,7 @@ class Block:
         self.ode, self.output, self.update = ode, output, update
         self.sample_period = sample_period
         self.connectors = connectors
+        self.checks = checks
 
     # ----------------------------------------------------------------- introspection
     def __repr__(self) -> str:
@@ -250,6 +252,8 @@ class Block:
         clone.__dict__.update(self.__dict__)  # cached functions do not depend on values
         for key, group in groups.items():
             setattr(clone, key, tuple(group))
+        for check in clone.checks:
+            check(clone, None)
         return clone
 
 
@@ -283,6 +287,7 @@ class BlockBuilder:
         self._sample_period: str | None = None
         self._connectors: list[Connector] = []
         self._names: set[str] = set()
+        self._checks: list[Callable[[Block, None], None]] = []
 
     def _declare(self, group: str, name: str, unit: str, start: float, description: str,
                  min: float | None, max: float | None) -> ca.SX:
@@ -358,6 +363,11 @@ class BlockBuilder:
                 f"{sorted(expected)}, got {sorted(roles)}")
         self._connectors.append(Connector(name, kind, tuple(sorted(roles.items()))))
 
+    def check(self, rule: Callable[[Block, None], None]) -> None:
+        """Add a rule ``rule(block, None)`` that raises InputError when parameter values are
+        invalid; it runs whenever values are changed with :meth:`Block.with_values`."""
+        self._checks.append(rule)
+
     def build(self) -> Block:
         """Check completeness and return the immutable block."""
         g = self._groups
@@ -407,7 +417,8 @@ class BlockBuilder:
             inputs=tuple(v for v, _ in g["inputs"]), outputs=outputs,
             parameters=tuple(v for v, _ in g["parameters"]),
             t=self.t, x=x, z=z, u=u, p=p, ode=ode, output=output, update=update,
-            sample_period=self._sample_period, connectors=tuple(self._connectors))
+            sample_period=self._sample_period, connectors=tuple(self._connectors),
+            checks=tuple(self._checks))
 
 
 def smooth_sign(value: ca.SX, width: ca.SX | float) -> ca.SX:

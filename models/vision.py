@@ -129,6 +129,7 @@ def delayed(slots: int = DELAY_SLOTS_DEFAULT) -> Block:
     fix, goal, odometry_then = delivered[0:3], delivered[3:6], delivered[6:9]
     moved = to_local(odometry[0], odometry[1], *odometry_then)
     estimate = [*to_world(*moved, *fix), fix[2] + odometry[2] - odometry_then[2]]
+    b.check(check_timing)  # T_delay must be whole frames within the register
     return _finish(b, estimate, speed, yaw_rate, fix, goal)
 
 
