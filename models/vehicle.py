@@ -62,6 +62,7 @@ from typing import Mapping
 import casadi as ca
 
 from models.block import Block, BlockBuilder, smooth_sign
+from models.errors import InputError
 from models.registry import register
 
 Num = float | ca.SX
@@ -89,7 +90,8 @@ TRACTION = {
     "mu_a": ("1", 0.9, "traction coefficient: maximum thrust / normal load of a track "
                        "(not in the thesis; taken equal to mu_t, rubber on concrete)"),
     "K": ("m", 0.01, "shear deformation modulus of Wong's relation (not in the thesis; gives "
-                     "about 8 % outer-track slip at R = 3 m, V = 0.8 m/s on concrete)"),
+                     "about +8 % outer and -7 % inner track slip at R = 3 m, V = 0.8 m/s "
+                     "on concrete)"),
     "v_slip": ("m/s", 0.05, "speed added in quadrature to the track speed in the slip "
                             "definition, so slip stays finite when the track stops"),
 }
@@ -101,7 +103,13 @@ def defaults() -> dict[str, float]:
 
 
 def _params(p: Mapping[str, Num] | None) -> Mapping[str, Num]:
-    return defaults() if p is None else defaults() | dict(p)
+    """Defaults overridden by ``p``; an unknown name is an InputError."""
+    values = defaults()
+    unknown = sorted(set(p or {}) - set(values))
+    if unknown:
+        raise InputError(f"tracked_vehicle: unknown parameter(s) {unknown}; expected names "
+                         f"from {sorted(values)}")
+    return values | dict(p or {})
 
 
 def lateral_acceleration(V: Num, yaw_rate: Num) -> Num:
@@ -208,14 +216,14 @@ def _declare(b: BlockBuilder, table: dict) -> dict[str, ca.SX]:
             for name, (unit, value, desc) in table.items()}
 
 
-def _ports(b: BlockBuilder) -> dict[str, ca.SX]:
-    """Parameters and inputs shared by all levels."""
-    s = _declare(b, VEHICLE)
-    s["v_R"] = b.input("track_R.v", "m/s", 0.0, "right track speed r * omega_R")
-    s["v_L"] = b.input("track_L.v", "m/s", 0.0, "left track speed r * omega_L")
-    s["i_R"] = b.input("slip_R", "1", 0.0, "slip of the right track (slip_kinematic only, (3.10))")
-    s["i_L"] = b.input("slip_L", "1", 0.0, "slip of the left track (slip_kinematic only, (3.10))")
-    return s
+def _inputs(b: BlockBuilder) -> dict[str, ca.SX]:
+    """Input ports shared by all levels."""
+    return {
+        "v_R": b.input("track_R.v", "m/s", 0.0, "right track speed r * omega_R"),
+        "v_L": b.input("track_L.v", "m/s", 0.0, "left track speed r * omega_L"),
+        "i_R": b.input("slip_R", "1", 0.0, "slip of the right track (slip_kinematic, (3.10))"),
+        "i_L": b.input("slip_L", "1", 0.0, "slip of the left track (slip_kinematic, (3.10))"),
+    }
 
 
 def _pose_states(b: BlockBuilder) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -224,7 +232,7 @@ def _pose_states(b: BlockBuilder) -> tuple[ca.SX, ca.SX, ca.SX]:
             b.state("heading", "rad", 0.0, "heading theta from the x axis, left positive"))
 
 
-def _outputs(b: BlockBuilder, s: dict[str, ca.SX], pose: tuple[ca.SX, ca.SX, ca.SX],
+def _outputs(b: BlockBuilder, p: dict[str, ca.SX], pose: tuple[ca.SX, ca.SX, ca.SX],
              V: ca.SX, yaw_rate: ca.SX, F_R: ca.SX, F_L: ca.SX) -> None:
     """Pose kinematics (3.1) and every output port."""
     px, py, heading = pose
@@ -238,7 +246,7 @@ def _outputs(b: BlockBuilder, s: dict[str, ca.SX], pose: tuple[ca.SX, ca.SX, ca.
     b.output("yaw_rate", "rad/s", yaw_rate, "yaw rate, left positive")
     b.output("track_R.f", "N", F_R, "thrust of the right track on the vehicle")
     b.output("track_L.f", "N", F_L, "thrust of the left track on the vehicle")
-    b.output("turning_radius", "m", turning_radius(V, yaw_rate, s["rho_max"]),
+    b.output("turning_radius", "m", turning_radius(V, yaw_rate, p["rho_max"]),
              "signed turning radius V / yaw_rate (left positive), +-rho_max when straight")
     b.connector("track_R", "translational", v="track_R.v", f="track_R.f")
     b.connector("track_L", "translational", v="track_L.v", f="track_L.f")
@@ -247,14 +255,14 @@ def _outputs(b: BlockBuilder, s: dict[str, ca.SX], pose: tuple[ca.SX, ca.SX, ca.
 def _kinematic_block(level: str, description: str, slip: bool) -> Block:
     """Kinematic vehicle from the ground speeds of the tracks; thrust is the quasi-steady one."""
     b = BlockBuilder("tracked_vehicle", level, description)
-    s = _ports(b)
+    p, u = _declare(b, VEHICLE), _inputs(b)
     pose = _pose_states(b)
-    ground_R = s["v_R"] * (1 - s["i_R"]) if slip else s["v_R"]
-    ground_L = s["v_L"] * (1 - s["i_L"]) if slip else s["v_L"]
+    ground_R = u["v_R"] * (1 - u["i_R"]) if slip else u["v_R"]
+    ground_L = u["v_L"] * (1 - u["i_L"]) if slip else u["v_L"]
     V = (ground_R + ground_L) / 2  # (3.4), (3.11)
-    yaw_rate = (ground_R - ground_L) / s["B"]  # (3.3), (3.9), (3.11)
-    F_R, F_L = required_thrust(V, yaw_rate, s)
-    _outputs(b, s, pose, V, yaw_rate, F_R, F_L)
+    yaw_rate = (ground_R - ground_L) / p["B"]  # (3.3), (3.9), (3.11)
+    F_R, F_L = required_thrust(V, yaw_rate, p)
+    _outputs(b, p, pose, V, yaw_rate, F_R, F_L)
     return b.build()
 
 
@@ -277,17 +285,16 @@ def skid_dynamic() -> Block:
     b = BlockBuilder("tracked_vehicle", "skid_dynamic",
                      "skid-steering dynamics (3.12)-(3.13), resistances (3.18)-(3.40), "
                      "thrust from Wong's shear-displacement relation")
-    s = _ports(b)
-    s |= _declare(b, TRACTION)
+    p, u = _declare(b, VEHICLE | TRACTION), _inputs(b)
     pose = _pose_states(b)
     V = b.state("speed", "m/s", 0.0, "forward speed of the centre of mass")
     yaw_rate = b.state("omega_z", "rad/s", 0.0, "yaw rate, left positive")
-    half_track = s["B"] / 2
-    W_R, W_L = load_transfer(lateral_acceleration(V, yaw_rate), s)
-    F_R = track_thrust(s["v_R"], V + yaw_rate * half_track, W_R, s)
-    F_L = track_thrust(s["v_L"], V - yaw_rate * half_track, W_L, s)
-    req_R, req_L = required_thrust(V, yaw_rate, s)
-    b.der(V, (F_R + F_L - req_R - req_L) / s["m"])  # (3.12)
-    b.der(yaw_rate, half_track * (F_R - req_R - (F_L - req_L)) / s["Iz"])  # (3.13)
-    _outputs(b, s, pose, V, yaw_rate, F_R, F_L)
+    half_track = p["B"] / 2
+    W_R, W_L = load_transfer(lateral_acceleration(V, yaw_rate), p)
+    F_R = track_thrust(u["v_R"], V + yaw_rate * half_track, W_R, p)
+    F_L = track_thrust(u["v_L"], V - yaw_rate * half_track, W_L, p)
+    req_R, req_L = required_thrust(V, yaw_rate, p)
+    b.der(V, (F_R + F_L - req_R - req_L) / p["m"])  # (3.12)
+    b.der(yaw_rate, half_track * (F_R - req_R - (F_L - req_L)) / p["Iz"])  # (3.13)
+    _outputs(b, p, pose, V, yaw_rate, F_R, F_L)
     return b.build()

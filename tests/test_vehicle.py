@@ -60,7 +60,10 @@ def test_levels_share_the_contract_ports():
         con = blk.connector(c)
         assert con.kind == "translational"
         assert con.port("v") in blk.names("inputs") and con.port("f") in blk.names("outputs")
-    assert registry.check_interfaces() == []
+    ports = {lvl: registry.interface(registry.create("tracked_vehicle", lvl))
+             for lvl in registry.levels("tracked_vehicle")}
+    assert set(ports) == {"kinematic", "slip_kinematic", "skid_dynamic"}
+    assert ports["kinematic"] == ports["slip_kinematic"] == ports["skid_dynamic"]
 
 
 @pytest.mark.parametrize("level", ["kinematic", "slip_kinematic"])
@@ -255,3 +258,9 @@ def test_standstill_is_an_equilibrium_without_singularity():
     for name in ("x", "y", "V", "yaw_rate", "track_R.f", "track_L.f"):
         assert np.all(res[name] == 0.0), name
     assert np.all(np.isfinite(res["turning_radius"]))
+
+
+def test_unknown_parameter_name_is_an_input_error():
+    from models.errors import InputError
+    with pytest.raises(InputError, match="'mu'.*mu_t"):
+        vehicle.required_thrust(0.8, 0.2, {"mu": 0.5})
