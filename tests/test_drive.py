@@ -35,6 +35,21 @@ def test_causality_motor_imposes_speed_track_returns_force(level):
     assert blk.states == ()
 
 
+def test_connectors_meet_motor_and_vehicle_with_opposite_causality():
+    """motor.flange -> gearbox.flange_a and gearbox.track -> vehicle.track_R: at each joint one
+    side outputs the flow (speed) and the other the effort (torque, force)."""
+    gear = registry.create("gearbox", "ideal")
+    joints = [(registry.create("dc_motor", "first_order"), "flange", "flange_a"),
+              (registry.create("tracked_vehicle", "skid_dynamic"), "track_R", "track")]
+    for other, other_name, gear_name in joints:
+        a, b = other.connector(other_name), gear.connector(gear_name)
+        assert a.kind == b.kind
+        for role in dict(a.members):
+            out_a = a.port(role) in other.names("outputs")
+            out_b = b.port(role) in gear.names("outputs")
+            assert out_a != out_b, (other_name, role)
+
+
 @pytest.mark.parametrize("level", ["ideal", "lossy"])
 @pytest.mark.parametrize("n", [1 / 16, 1 / 5])
 def test_speed_ratio(level, n):

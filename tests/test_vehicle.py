@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from models import registry, vehicle
+from models.errors import InputError
 from models.simulate import simulate
 
 P = vehicle.defaults()
@@ -261,6 +262,5 @@ def test_standstill_is_an_equilibrium_without_singularity():
 
 
 def test_unknown_parameter_name_is_an_input_error():
-    from models.errors import InputError
     with pytest.raises(InputError, match="'mu'.*mu_t"):
         vehicle.required_thrust(0.8, 0.2, {"mu": 0.5})
