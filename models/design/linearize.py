@@ -1,10 +1,9 @@
 """Linearisation of a block or of a closed loop of two blocks: A, B, C, D, poles, damping.
 
-:func:`close_loop` fuses a plant and a controller block into one :class:`~models.block.Block`
-by substituting each connected input with the CasADi expression of the output that feeds it
-(the composed ODE of the two blocks; an algebraic loop, direct feedthrough both ways round, is
-reported). Variables of the fused block are named ``plant.<name>`` and ``controller.<name>``.
-:func:`linearize` takes CasADi Jacobians of any block at an operating point.
+:func:`linearize` takes CasADi Jacobians of one block at an operating point;
+:func:`feedback_loop` composes a plant and a state-feedback controller with the orchestrator's
+fusion (one CasADi ODE, variables ``plant.<name>`` and ``controller.<name>``), and
+:func:`fused_state_space` / :func:`jacobian_function` linearise the composed system.
 """
 from __future__ import annotations
 
@@ -14,9 +13,11 @@ from typing import Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-from models.block import Block, Variable
+from models.block import Block
 from models.design.symbolic import operating_point
 from models.errors import InputError
+from orchestrator.fusion import FusedSystem, fuse
+from orchestrator.system import System
 
 
 @dataclass(frozen=True)
@@ -72,79 +73,34 @@ def linearize(block: Block, at: Mapping[str, float] | None = None,
                       tuple(block.names("outputs")))
 
 
-def _renamed(prefix: str, group: Sequence[Variable]) -> tuple[Variable, ...]:
-    return tuple(Variable(f"{prefix}.{v.name}", v.unit, v.start, v.description, v.min, v.max)
-                 for v in group)
-
-
-def close_loop(plant: Block, controller: Block, connections: Mapping[str, str]) -> Block:
-    """Fuse ``plant`` and ``controller`` into one block.
-
-    ``connections`` maps an input to the output feeding it, each written ``plant.<port>`` or
-    ``controller.<port>`` (e.g. ``{"plant.force": "controller.force",
-    "controller.theta": "plant.theta"}``). Unconnected inputs remain inputs of the fused block.
-    """
-    if plant.is_sampled or controller.is_sampled:
-        raise InputError("close_loop: sampled blocks cannot be fused into one ODE; linearise "
-                         "the continuous blocks only")
-    sides = {"plant": plant, "controller": controller}
-
-    def port(address: str, group: str) -> tuple[str, int]:
-        side, _, name = address.partition(".")
-        if side not in sides:
-            raise InputError(f"close_loop: connection end '{address}' must start with "
-                             "'plant.' or 'controller.'")
-        try:
-            return side, sides[side].index(group, name)
-        except KeyError as exc:
-            raise InputError(f"close_loop: {exc.args[0]}") from None
-
-    u_all = ca.vertcat(plant.u, controller.u)
-    y_all = ca.vertcat(plant.output, ca.substitute(controller.output, controller.t, plant.t))
-    offset = {"plant": 0, "controller": plant.u.numel()}
-    y_offset = {"plant": 0, "controller": plant.output.numel()}
-    connected, sources = [], []
-    for dst, src in connections.items():
-        d_side, d_idx = port(dst, "inputs")
-        s_side, s_idx = port(src, "outputs")
-        connected.append(offset[d_side] + d_idx)
-        sources.append(y_all[y_offset[s_side] + s_idx])
-    targets = ca.vertcat(*[u_all[i] for i in connected])
-    feed = ca.vertcat(*sources)
-    for _ in range(len(connected) + 1):  # resolve chains of direct feedthrough
-        if not ca.depends_on(feed, targets):
-            break
-        feed = ca.substitute(feed, targets, feed)
-    else:
-        raise InputError(f"close_loop: algebraic loop through {list(connections)}; the "
-                         "connected outputs feed through to each other's inputs")
-    free = [i for i in range(u_all.numel()) if i not in connected]
-    x = ca.vertcat(plant.x, controller.x)
-    ode = ca.substitute(ca.vertcat(plant.ode, ca.substitute(controller.ode, controller.t,
-                                                             plant.t)), targets, feed)
-    output = ca.substitute(y_all, targets, feed)
-    inputs = _renamed("plant", plant.inputs) + _renamed("controller", controller.inputs)
-    return Block(
-        name=f"{plant.name}+{controller.name}", level=f"{plant.level}+{controller.level}",
-        description=f"closed loop of {plant.name}/{plant.level} and "
-                    f"{controller.name}/{controller.level}",
-        states=_renamed("plant", plant.states) + _renamed("controller", controller.states),
-        discrete_states=(), inputs=tuple(inputs[i] for i in free),
-        outputs=_renamed("plant", plant.outputs) + _renamed("controller", controller.outputs),
-        parameters=_renamed("plant", plant.parameters)
-        + _renamed("controller", controller.parameters),
-        t=plant.t, x=x, z=ca.SX(0, 1), u=ca.vertcat(*[u_all[i] for i in free])
-        if free else ca.SX(0, 1), p=ca.vertcat(plant.p, controller.p), ode=ode, output=output,
-        update=ca.SX(0, 1), sample_period=None, connectors=())
-
-
-def feedback_connections(plant: Block, controller: Block, actuation: str) -> dict[str, str]:
-    """Connections of a state-feedback loop: every controller input from the plant output of
-    the same name, and the plant input ``actuation`` from the controller output of that name."""
-    conns = {f"plant.{actuation}": f"controller.{actuation}"}
+def feedback_loop(plant: Block, controller: Block, actuation: str,
+                  plant_parameters: Mapping[str, float] | None = None,
+                  controller_parameters: Mapping[str, float] | None = None) -> FusedSystem:
+    """The closed loop of a state-feedback controller, fused into one CasADi model
+    (:func:`orchestrator.fusion.fuse`): every controller input from the plant output of the
+    same name, the plant input ``actuation`` from the controller output of that name.
+    Components are named ``plant`` and ``controller``."""
+    system = System(f"{plant.name}_{controller.name}")
+    system.add_block("plant", plant, parameters=dict(plant_parameters or {}))
+    system.add_block("controller", controller, parameters=dict(controller_parameters or {}))
     for name in controller.names("inputs"):
         if name not in plant.names("outputs"):
             raise InputError(f"feedback loop: the plant {plant.name} has no output '{name}' for "
                              f"the controller input; outputs are {plant.names('outputs')}")
-        conns[f"controller.{name}"] = f"plant.{name}"
-    return conns
+        system.connect(f"plant.{name}", f"controller.{name}")
+    system.connect(f"controller.{actuation}", f"plant.{actuation}")
+    return fuse(system)
+
+
+def jacobian_function(fused: FusedSystem) -> ca.Function:
+    """A(t, x, z, u, p) = d(der x)/dx of a fused system, built once for parameter sweeps."""
+    return ca.Function("state_matrix", [fused.t, fused.x, fused.z, fused.u, fused.p],
+                       [ca.jacobian(fused.ode, fused.x)])
+
+
+def fused_state_space(fused: FusedSystem, parameters: Mapping[str, float] | None = None,
+                      at: Mapping[str, float] | None = None) -> StateSpace:
+    """A, B, C, D of a fused system at its start values (states overridden by ``at``)."""
+    A, B, C, D = fused.linearize(x=fused.state_vector(at), p=fused.parameter_vector(parameters))
+    return StateSpace(A, B, C, D, tuple(fused.state_names), tuple(fused.input_names),
+                      tuple(fused.output_names))

@@ -1,0 +1,142 @@
+"""Root locus of a composed system over one gain, stability verdicts and boundaries.
+
+The closed-loop poles are the eigenvalues of the fused system's state matrix
+(:func:`models.design.linearize.jacobian_function`) swept over one parameter. A boundary is a
+gain where the largest real part of the poles crosses zero (within ``tol``), located by a scan
+and refined by bisection.
+
+Verdicts: *asymptotically stable* (every pole Re < -tol), *marginally stable* (poles on the
+imaginary axis, each of them semisimple: as many eigenvectors as its multiplicity),
+*unstable* (a pole with Re > tol, or a repeated imaginary-axis pole with a Jordan block, e.g.
+the double pole at 0 of a cart with no position feedback).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from models.design.linearize import jacobian_function  # noqa: E402
+from models.errors import InputError  # noqa: E402
+from orchestrator.fusion import FusedSystem  # noqa: E402
+
+ASYMPTOTIC, MARGINAL, UNSTABLE = "asymptotically stable", "marginally stable", "unstable"
+
+
+def classify(A: np.ndarray, tol: float = 1e-6) -> str:
+    """Stability verdict of x' = A x (see module docstring); ``tol`` relative to ||A||."""
+    poles = np.linalg.eigvals(A)
+    scale = max(1.0, float(np.max(np.abs(poles))) if poles.size else 1.0)
+    eps = tol * scale
+    if np.all(poles.real < -eps):
+        return ASYMPTOTIC
+    if np.any(poles.real > eps):
+        return UNSTABLE
+    on_axis = poles[np.abs(poles.real) <= eps]
+    seen: list[complex] = []
+    for p in on_axis:
+        if any(abs(p - q) <= 1e3 * eps for q in seen):
+            continue
+        seen.append(p)
+        multiplicity = int(np.sum(np.abs(on_axis - p) <= 1e3 * eps))
+        geometric = A.shape[0] - np.linalg.matrix_rank(A - p * np.eye(A.shape[0]),
+                                                       tol=1e3 * eps)
+        if geometric < multiplicity:
+            return UNSTABLE
+    return MARGINAL
+
+
+@dataclass(frozen=True)
+class RootLocus:
+    """Poles over a gain sweep and the stability boundaries found in it."""
+
+    parameter: str
+    values: np.ndarray
+    poles: np.ndarray          # (len(values), n_states) complex
+    boundaries: tuple[float, ...]
+
+    def max_real(self) -> np.ndarray:
+        """Largest real part of the poles per gain value."""
+        return self.poles.real.max(axis=1)
+
+    def describe(self) -> dict:
+        """JSON-ready summary (no pole table)."""
+        return {"parameter": self.parameter, "range": [float(self.values[0]),
+                                                       float(self.values[-1])],
+                "points": int(self.values.size), "stability_boundaries": list(self.boundaries)}
+
+
+class GainSweep:
+    """Eigenvalues of a fused system's state matrix as a function of one parameter."""
+
+    def __init__(self, fused: FusedSystem, parameter: str,
+                 parameters: Mapping[str, float] | None = None):
+        if parameter not in fused.parameter_names:
+            raise InputError(f"root locus: '{parameter}' is not a parameter of the composed "
+                             f"system; parameters are {fused.parameter_names}")
+        self.fused, self.parameter = fused, parameter
+        self.p = fused.parameter_vector(parameters)
+        self.index = fused.parameter_names.index(parameter)
+        self.A = jacobian_function(fused)
+
+    def state_matrix(self, value: float) -> np.ndarray:
+        """A at parameter value ``value``."""
+        p = self.p.copy()
+        p[self.index] = value
+        f = self.fused
+        return np.array(self.A(0.0, f.x0, f.z0, f.u0, p).full(), dtype=float)
+
+    def poles(self, value: float) -> np.ndarray:
+        """Sorted closed-loop poles at ``value``."""
+        e = np.linalg.eigvals(self.state_matrix(value))
+        return e[np.lexsort((e.imag, e.real))]
+
+    def unstable(self, value: float, tol: float) -> bool:
+        """True when a pole has a real part above tol (relative to the largest pole)."""
+        e = self.poles(value)
+        return bool(e.real.max() > tol * max(1.0, np.abs(e).max()))
+
+    def locus(self, values: Sequence[float], tol: float = 1e-6) -> RootLocus:
+        """Poles over ``values`` and the boundaries where right-half-plane poles appear."""
+        values = np.asarray(values, dtype=float)
+        poles = np.array([self.poles(v) for v in values])
+        flags = [self.unstable(v, tol) for v in values]
+        boundaries = []
+        for i in range(len(values) - 1):
+            if flags[i] != flags[i + 1]:
+                boundaries.append(self._bisect(values[i], values[i + 1], flags[i], tol))
+        return RootLocus(self.parameter, values, poles, tuple(boundaries))
+
+    def _bisect(self, lo: float, hi: float, lo_unstable: bool, tol: float) -> float:
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if self.unstable(mid, tol) == lo_unstable:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-9 * max(1.0, abs(hi)):
+                break
+        return 0.5 * (lo + hi)
+
+
+def plot_root_locus(locus: RootLocus, path: str, title: str) -> str:
+    """Save the root locus (poles coloured by gain) as a PNG; returns the path."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    gains = np.repeat(locus.values[:, None], locus.poles.shape[1], axis=1)
+    sc = ax.scatter(locus.poles.real.ravel(), locus.poles.imag.ravel(), c=gains.ravel(),
+                    s=6, cmap="viridis")
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.5)
+    fig.colorbar(sc, ax=ax, label=locus.parameter)
+    ax.set_xlabel("Re (1/s)")
+    ax.set_ylabel("Im (1/s)")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
