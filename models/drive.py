@@ -65,6 +65,13 @@ def ideal() -> Block:
     return b.build()
 
 
+def available_thrust(motor_torque: float, n: float = 1 / 16, r: float = 0.05,
+                     eta: float = 1.0) -> float:
+    """Track thrust in N that a motor torque [N.m] delivers through ratio n and sprocket r [m]
+    with mesh efficiency eta: F = eta tau_m / (n r) (the ideal level's tau_m = n r F)."""
+    return eta * motor_torque / (n * r)
+
+
 def efficiency_factor(eta: ca.SX, sprocket_power: ca.SX, power_smoothing: ca.SX) -> ca.SX:
     """Motor-side torque over ideal torque: 1/eta when the motor drives the track
     (sprocket_power > 0), eta when the track drives the motor; eta**(-tanh(P/P_s)) blends the

@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from models import registry
+from models import drive, motor, registry, vehicle
 
 SPEEDS = [-300.0, -12.0, 0.5, 154.21, 320.0]  # rad/s at the motor shaft
 FORCES = [-180.0, -3.0, 0.0, 7.6, 190.0]  # N at the track
@@ -101,3 +101,14 @@ def test_lossy_torque_is_continuous_through_zero_speed():
     assert np.ptp(taus) < 1e-3 * abs(taus[1])
     # the blend sits at the ideal torque at zero power
     assert taus[1] == pytest.approx(evaluate("ideal", 0.0, 150.0)["flange_a.tau"], rel=1e-12)
+
+
+def test_available_thrust_inverts_the_gear_and_shows_the_thesis_drive_is_undersized():
+    for tau in (0.05, 0.25, 1.0):
+        F = drive.available_thrust(tau)
+        assert evaluate("ideal", 100.0, F)["flange_a.tau"] == pytest.approx(tau, rel=1e-14)
+    # Table 4.1 motor at its rated 6.1 A: K_T i = 0.25 N m -> 80 N of track thrust ...
+    rated = motor.TABLE_4_1["K_T"][1] * 6.1
+    assert drive.available_thrust(rated) == pytest.approx(80.0, rel=1e-3)
+    # ... against about 195 N that (3.21) asks of the outer track on the R = 3 m circle
+    assert vehicle.required_thrust(0.8, 0.8 / 3.0)[0] > 2 * drive.available_thrust(rated)
