@@ -1,0 +1,315 @@
+"""Import of any FMI 2.0 / 3.0 FMU as an orchestrator component, through FMPy.
+
+:class:`FmuSpec` reads the model description when the component is added, so connections are
+checked before a run: Real/Float64 inputs and outputs become ports with their unit (from the
+variable or its declared type; None when the FMU declares none - the connection is then
+unit-unchecked, or give ``units={"port": "m/s"}``), start values and descriptions; the direct
+feedthrough of each output comes from ``ModelStructure`` (an output listed without
+``dependencies`` depends on every input, as the FMI standard says; ``feedthrough=`` overrides
+it for FMUs whose description is wrong or silent).
+
+Interfaces: Co-Simulation (the FMU integrates itself; ``doStep`` per communication step) or
+Model Exchange, integrated by the orchestrator with ``substeps`` classical RK4 sub-steps per
+communication step and inputs held. ME FMUs with event indicators are run without state-event
+location (their events are handled only at communication points) - say so if it matters.
+``interface=None`` picks Co-Simulation when the FMU offers it.
+
+Rollback (for algebraic loops): CS FMUs with ``canGetAndSetFMUstate`` use get/set FMU state;
+ME FMUs without event indicators are rolled back by their continuous state vector.
+
+Loading an FMU runs its native code in this process: only load FMUs you trust. Archives are
+checked for unsafe member names (absolute, ``..``, backslashes) and extracted into a private
+temporary folder removed when the component terminates.
+
+Bad files are :class:`models.errors.InputError`: not a file, not a zip archive, no
+``modelDescription.xml``, an invalid model description, no binary for this platform, an
+interface the FMU does not offer, an unknown variable in ``parameters``/``start``/``units``/
+``feedthrough``.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from ctypes import POINTER, c_double
+from pathlib import Path
+from typing import Any, Mapping
+
+import fmpy
+import fmpy.fmi2
+import fmpy.fmi3
+import numpy as np
+from fmpy.model_description import ModelDescription, read_model_description
+
+from models.errors import InputError
+from orchestrator.components import Component, ComponentSpec, Port
+from orchestrator.timing import TimeBase
+
+_REAL_TYPES = ("Real", "Float64")
+
+
+def _variable_unit(v) -> str | None:
+    if v.unit:
+        return v.unit
+    if v.declaredType is not None and getattr(v.declaredType, "unit", None):
+        return v.declaredType.unit
+    return None
+
+
+def _float(text: str | None, default: float = 0.0) -> float:
+    try:
+        return float(text) if text is not None else default
+    except ValueError:
+        return default
+
+
+def _check_archive(path: Path) -> zipfile.ZipFile:
+    if not path.is_file():
+        raise InputError(f"FMU '{path}' does not exist or is not a file")
+    if not zipfile.is_zipfile(path):
+        raise InputError(f"FMU '{path}' is not a zip archive (an FMU is a zip file with a "
+                         f"modelDescription.xml and binaries/ or sources/)")
+    zf = zipfile.ZipFile(path)
+    for name in zf.namelist():
+        if name.startswith("/") or "\\" in name or ":" in name or ".." in name.split("/"):
+            raise InputError(f"FMU '{path}' contains an unsafe member name '{name}' (absolute "
+                             f"or with '..'); refusing to extract it")
+    if "modelDescription.xml" not in zf.namelist():
+        raise InputError(f"FMU '{path}' has no modelDescription.xml at the top of the archive")
+    return zf
+
+
+def _platform_binary(path: Path, zf: zipfile.ZipFile, md: ModelDescription,
+                     interface: str) -> None:
+    block = md.coSimulation if interface == "cs" else md.modelExchange
+    ident = block.modelIdentifier
+    folders = (f"binaries/{fmpy.platform}", f"binaries/{fmpy.platform_tuple}")
+    wanted = [f"{d}/{ident}{fmpy.sharedLibraryExtension}" for d in folders]
+    if not any(w in zf.namelist() for w in wanted):
+        have = sorted({n.split("/")[1] for n in zf.namelist()
+                       if n.startswith("binaries/") and n.count("/") >= 2})
+        raise InputError(f"FMU '{path}' has no binary for this platform: expected {wanted[0]} "
+                         f"or {wanted[1]}; it has binaries for {have or 'no platform'}")
+
+
+class FmuSpec(ComponentSpec):
+    """An FMU as a component (see the module docstring)."""
+
+    kind = "fmu"
+
+    def __init__(self, name: str, path: str, *, parameters: Mapping[str, float] | None = None,
+                 step: float | None = None, interface: str | None = None, substeps: int = 10,
+                 units: Mapping[str, str] | None = None,
+                 feedthrough: Mapping[str, tuple[str, ...]] | None = None):
+        self.name, self.path = name, Path(path)
+        zf = _check_archive(self.path)
+        try:
+            md = read_model_description(str(self.path), validate=True)
+        except Exception as exc:
+            raise InputError(f"FMU '{path}': invalid modelDescription.xml: {exc}") from None
+        self.model_description = md
+        offered = [k for k, block in (("cs", md.coSimulation), ("me", md.modelExchange))
+                   if block is not None]
+        interface = interface or ("cs" if "cs" in offered else "me")
+        if interface not in offered:
+            raise InputError(f"FMU '{path}' does not offer the '{interface}' interface; it "
+                             f"offers {offered}")
+        _platform_binary(self.path, zf, md, interface)
+        zf.close()
+        self.interface, self.substeps = interface, int(substeps)
+        self.fmi_major = md.fmiMajorVersion
+        reals = {v.name: v for v in md.modelVariables if v.type in _REAL_TYPES}
+        units = dict(units or {})
+        tunable = {n for n, v in reals.items() if v.causality == "parameter"}
+        self._check_names(units, "units", {n for n, v in reals.items()
+                                           if v.causality in ("input", "output")})
+        self.parameters = dict(parameters or {})
+        self._check_names(self.parameters, "parameters", tunable | {
+            n for n, v in reals.items() if v.causality == "input"})
+        self.vr = {n: v.valueReference for n, v in reals.items()}
+
+        def port(v) -> Port:
+            return Port(v.name, units.get(v.name, _variable_unit(v)),
+                        float(self.parameters.get(v.name, _float(v.start))),
+                        v.description or "")
+
+        inputs = tuple(port(v) for v in reals.values() if v.causality == "input")
+        outputs = tuple(port(v) for v in reals.values() if v.causality == "output")
+        input_names = [p.name for p in inputs]
+        deps: dict[str, tuple[str, ...]] = {o.name: tuple(input_names) for o in outputs}
+        for unknown in md.outputs:
+            if unknown.variable is not None and unknown.variable.name in deps \
+                    and unknown.dependencies is not None:
+                deps[unknown.variable.name] = tuple(d.name for d in unknown.dependencies
+                                                    if d.name in input_names)
+        if feedthrough is not None:
+            self._check_names(feedthrough, "feedthrough", set(deps))
+            for o, ins in feedthrough.items():
+                bad = set(ins) - set(input_names)
+                if bad:
+                    raise InputError(f"FMU '{path}': feedthrough of '{o}' names {sorted(bad)}, "
+                                     f"which are not inputs; inputs: {input_names}")
+                deps[o] = tuple(ins)
+        super().__init__(name, inputs, outputs, deps, step)
+
+    def _check_names(self, given: Mapping[str, Any], what: str, known: set[str]) -> None:
+        bad = sorted(set(given) - known)
+        if bad:
+            raise InputError(f"FMU '{self.path}' ({self.name}): {what} name unknown variables "
+                             f"{bad}; known: {sorted(known)}")
+
+    @property
+    def default_step(self) -> float | None:
+        de = self.model_description.defaultExperiment
+        return _float(de.stepSize, 0.0) or None if de is not None else None
+
+    def instantiate(self, time_base: TimeBase, step_ticks: int) -> "FmuComponent":
+        return FmuComponent(self, time_base, step_ticks)
+
+    def describe(self) -> dict:
+        md = self.model_description
+        return super().describe() | {"path": str(self.path), "fmi_version": md.fmiVersion,
+                                     "interface": self.interface,
+                                     "generation_tool": md.generationTool}
+
+
+class FmuComponent(Component):
+    """Runtime of an :class:`FmuSpec` (FMI 2.0 / 3.0, CS or ME)."""
+
+    def __init__(self, spec: FmuSpec, time_base: TimeBase, step_ticks: int):
+        super().__init__(spec, time_base, step_ticks)
+        md = spec.model_description
+        self.md, self.fmi3 = md, spec.fmi_major == 3
+        self.cs = spec.interface == "cs"
+        self.unzipdir = tempfile.mkdtemp(prefix="smcosim_fmu_")
+        fmpy.extract(str(spec.path), self.unzipdir)
+        self.in_vr = [spec.vr[p.name] for p in spec.inputs]
+        self.out_vr = [spec.vr[p.name] for p in spec.outputs]
+        self.fmu = self._load()
+        self._get = self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal
+        self._set = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
+        self._states: list[Any] = []
+        self.nx = md.numberOfContinuousStates if not self.cs else 0
+        self.x = np.zeros(self.nx)
+        self.dx = np.zeros(self.nx)
+        if self.cs:
+            self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
+        else:
+            self.can_rollback = md.numberOfEventIndicators == 0
+
+    def _load(self):
+        md, spec = self.md, self.spec
+        block = md.coSimulation if self.cs else md.modelExchange
+        kwargs = dict(guid=md.guid, unzipDirectory=self.unzipdir,
+                      modelIdentifier=block.modelIdentifier, instanceName=spec.name)
+        if self.fmi3:
+            cls = fmpy.fmi3.FMU3Slave if self.cs else fmpy.fmi3.FMU3Model
+            kwargs["instantiationToken"] = kwargs.pop("guid")
+        else:
+            cls = fmpy.fmi2.FMU2Slave if self.cs else fmpy.fmi2.FMU2Model
+        fmu = cls(**kwargs)
+        fmu.instantiate()
+        return fmu
+
+    def initialize(self) -> None:
+        fmu = self.fmu
+        params = self.spec.parameters
+        if not self.fmi3:
+            fmu.setupExperiment(startTime=0.0)
+        if params:  # before initialization: parameters and inputs with start values
+            self._set([self.spec.vr[n] for n in params], [float(v) for v in params.values()])
+        if self.fmi3:
+            fmu.enterInitializationMode(startTime=0.0)
+        else:
+            fmu.enterInitializationMode()
+        if self.in_vr:
+            self._set(self.in_vr, list(self.u))
+        fmu.exitInitializationMode()
+        if not self.cs:
+            self._settle_events()
+            fmu.enterContinuousTimeMode()
+            self._px = self.x.ctypes.data_as(POINTER(c_double))
+            self._pdx = self.dx.ctypes.data_as(POINTER(c_double))
+            if self.nx:
+                fmu.getContinuousStates(self._px, self.nx)
+
+    def _settle_events(self) -> None:
+        update = self.fmu.updateDiscreteStates if self.fmi3 else self.fmu.newDiscreteStates
+        for _ in range(1000):
+            if not update()[0]:
+                return
+
+    def _me_point(self, t: float, x: np.ndarray) -> None:
+        self.fmu.setTime(t)
+        if self.nx:
+            self.x[:] = x
+            self.fmu.setContinuousStates(self._px, self.nx)
+
+    def _derivatives(self, t: float, x: np.ndarray) -> np.ndarray:
+        self._me_point(t, x)
+        if self.fmi3:
+            self.fmu.getContinuousStateDerivatives(self._pdx, self.nx)
+        else:
+            self.fmu.getDerivatives(self._pdx, self.nx)
+        return self.dx.copy()
+
+    def outputs(self, tick: int) -> np.ndarray:
+        if not self.cs:
+            self._me_point(self.time_base.seconds(tick), self.x.copy())
+        if self.in_vr:
+            self._set(self.in_vr, list(self.u))
+        return np.array(self._get(self.out_vr), dtype=float) if self.out_vr else np.zeros(0)
+
+    def do_step(self, tick: int) -> None:
+        t = self.time_base.seconds(tick)
+        h = self.time_base.seconds(self.step_ticks)
+        if self.in_vr:
+            self._set(self.in_vr, list(self.u))
+        if self.cs:
+            self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            return
+        x = self.x.copy()
+        dt = h / self.spec.substeps
+        for i in range(self.spec.substeps):  # classical RK4 with the inputs held
+            ti = t + i * dt
+            k1 = self._derivatives(ti, x)
+            k2 = self._derivatives(ti + dt / 2, x + dt / 2 * k1)
+            k3 = self._derivatives(ti + dt / 2, x + dt / 2 * k2)
+            k4 = self._derivatives(ti + dt, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._me_point(ti + dt, x)
+            self.fmu.completedIntegratorStep()
+
+    def get_state(self) -> Any:
+        """A snapshot, valid until the next call (older CS snapshots are freed)."""
+        if not self.cs:
+            return self.x.copy()
+        self._free_states()
+        state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
+        self._states.append(state)
+        return state
+
+    def set_state(self, state: Any) -> None:
+        if not self.cs:
+            self.x[:] = state
+            return
+        if self.fmi3:
+            self.fmu.setFMUState(state)
+        else:
+            self.fmu.setFMUstate(state)
+
+    def _free_states(self) -> None:
+        for state in self._states:
+            if self.fmi3:
+                self.fmu.freeFMUState(state)
+            else:
+                self.fmu.freeFMUstate(state)
+        self._states.clear()
+
+    def terminate(self) -> None:
+        try:
+            self._free_states()
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)

@@ -1,0 +1,388 @@
+"""The master algorithm: Gauss-Seidel or Jacobi stepping on the integer time base.
+
+Reference semantics (clear and simple; fast paths are tested against it):
+
+* Every component ``c`` communicates at the multiples of its step ``N_c`` ticks. The master
+  visits every tick that is a communication point of some component or a recording instant.
+* **Exchange at tick T** (both algorithms), for the components due at T: their inputs are set and
+  their outputs evaluated in the topological order of the port graph (:mod:`orchestrator.loops`),
+  so a fed-through output is computed after the inputs it needs. An input reads its connection
+  at T (:mod:`orchestrator.connections`): a due source gives its fresh output, any other source
+  its held (or extrapolated) output, a delayed connection the source's history at ``T - delay``.
+  Algebraic loops are iterated (fixed point or Newton, with rollback). The outputs at T go into
+  the history.
+* **Stepping from T**: *Jacobi* steps every due component over its step with the inputs held at
+  their values at T. *Gauss-Seidel* steps them one after the other in dependency order (sources
+  first; within a cycle, in the order the components were added); a component's zero-delay
+  input from a source that has already stepped to the same end time takes that source's new
+  output (``y_src(T + N)``) instead of ``y_src(T)``. Sampled blocks still update their discrete
+  state with the inputs exchanged at T.
+* Recording instants are multiples of ``record_interval``; a signal's recorded value is the
+  component's output (or input) at its latest communication point (zero-order hold).
+
+Both are first-order accurate in the communication step for smooth systems (zero-order hold).
+"""
+from __future__ import annotations
+
+import time as wallclock
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from models.errors import InputError, SimulationFailure
+from orchestrator.components import Component
+from orchestrator.connections import Connection, OutputHistory
+from orchestrator.loops import (AlgebraicLoopError, cycle_order, describe_cycle, is_loop,
+                                solve_fixed_point, topological_groups)
+from orchestrator.recording import Recorder
+from orchestrator.result import Result
+from orchestrator.timing import TimeBase, derive_tick
+
+ALGORITHMS = ("gauss_seidel", "jacobi")
+LOOP_SOLVERS = ("fixed_point", "newton", None)
+
+
+@dataclass
+class Plan:
+    """The effective timing of a run, all in ticks of ``time_base``."""
+
+    time_base: TimeBase
+    steps: dict[str, int]
+    delays: list[int]
+    stop: int
+    record: int
+
+    def report(self, system) -> dict:
+        """Effective timing of every component and connection (for the run metadata)."""
+        tb = self.time_base
+        comps = {name: {"step": tb.seconds(n), "ticks": n,
+                        "sample_period": system.components[name].sample_period}
+                 for name, n in self.steps.items()}
+        conns = []
+        for c, d in zip(system.connections, self.delays):
+            conns.append(c.describe() | {
+                "delay_ticks": d, "source_step": tb.seconds(self.steps[c.source]),
+                "sampled_by_target_every": tb.seconds(self.steps[c.target]),
+                "timing": (f"{c.hold} of {c.source} (every {tb.seconds(self.steps[c.source])} s)"
+                           f", delayed {tb.seconds(d)} s, sampled and held by {c.target} every "
+                           f"{tb.seconds(self.steps[c.target])} s")})
+        return {"tick": tb.tick, "stop_time": tb.seconds(self.stop),
+                "record_interval": tb.seconds(self.record), "components": comps,
+                "connections": conns}
+
+
+def plan(system, stop_time: float, step: float | None = None,
+         record_interval: float | None = None) -> Plan:
+    """Resolve every step, delay and record interval onto one integer time base."""
+    if not system.components:
+        raise InputError(f"system '{system.name}' has no components")
+    seconds: dict[str, float] = {}
+    for name, spec in system.components.items():
+        value = spec.step or spec.default_step or step
+        if value is None:
+            raise InputError(f"component '{name}' has no communication step: give step= when "
+                             f"adding it or a default step to run()")
+        seconds[f"communication step of '{name}'"] = value
+        if spec.sample_period is not None:
+            seconds[f"sample period of '{name}'"] = spec.sample_period
+    for c in system.connections:
+        if c.delay > 0:
+            seconds[f"delay of {c.label}"] = c.delay
+    if record_interval is None:
+        record_interval = min(v for k, v in seconds.items() if k.startswith("communication"))
+    seconds["record interval"] = record_interval
+    seconds["stop time"] = stop_time
+    tb = TimeBase(system.tick if system.tick is not None else derive_tick(seconds))
+    steps = {name: tb.ticks(f"communication step of '{name}'",
+                            seconds[f"communication step of '{name}'"])
+             for name in system.components}
+    for label, value in seconds.items():
+        tb.ticks(label, value)  # every value must fit an explicit tick
+    delays = [tb.ticks(f"delay of {c.label}", c.delay, allow_zero=True)
+              for c in system.connections]
+    rec, stop = tb.ticks("record interval", record_interval), tb.ticks("stop time", stop_time)
+    if stop % rec:
+        raise InputError(f"stop time {stop_time} s is not a whole number of record intervals "
+                         f"({record_interval} s)")
+    return Plan(tb, steps, delays, stop, rec)
+
+
+class _Exchange:
+    """State of a run: components, histories and the port graph; one method per master job."""
+
+    def __init__(self, system, plan_: Plan, algorithm: str, loop_solver: str | None,
+                 loop_tolerance: float, loop_max_iterations: int):
+        self.system, self.plan = system, plan_
+        self.algorithm, self.loop_solver = algorithm, loop_solver
+        self.loop_tolerance, self.loop_max_iterations = loop_tolerance, loop_max_iterations
+        self.names = list(system.components)
+        self.specs = system.components
+        self.comps: dict[str, Component] = {}
+        self.feeds: dict[tuple[str, str], tuple[Connection, int]] = {
+            (c.target, c.target_port): (c, d) for c, d in zip(system.connections, plan_.delays)}
+        keep = max(plan_.delays + [0]) + 2 * max(plan_.steps.values()) + plan_.record
+        self.history = {n: OutputHistory(keep) for n in self.names}
+        self.y = {n: np.zeros(len(self.specs[n].outputs)) for n in self.names}
+        self.fresh: dict[str, bool] = {}
+        self.time = {n: 0 for n in self.names}
+        self.due: set[str] = set()
+        self._build_graphs()
+
+    # ------------------------------------------------------------------ graphs
+    def _build_graphs(self) -> None:
+        nodes, edges = [], {}
+        for n in self.names:
+            spec = self.specs[n]
+            for p in spec.inputs:
+                nodes.append(("in", n, p.name))
+            for p in spec.outputs:
+                nodes.append(("out", n, p.name))
+                for i in spec.feedthrough[p.name]:
+                    edges.setdefault(("in", n, i), []).append(("out", n, p.name))
+        comp_edges: dict[str, list[str]] = {}
+        for c, d in zip(self.system.connections, self.plan.delays):
+            if d == 0:
+                edges.setdefault(("out", c.source, c.source_port), []).append(
+                    ("in", c.target, c.target_port))
+                comp_edges.setdefault(c.source, []).append(c.target)
+        self.port_edges = edges
+        self.port_groups = [(g, is_loop(g, edges)) for g in topological_groups(nodes, edges)]
+        self.loops = [g for g, loop in self.port_groups if loop]
+        self.gs_order = [n for g in topological_groups(self.names, comp_edges) for n in g]
+
+    def check_loops(self) -> None:
+        """AlgebraicLoopError for a loop that cannot be iterated (see orchestrator.loops)."""
+        for group in self.loops:
+            cycle = [f"{c}.{p}" for _, c, p in cycle_order(group, self.port_edges)]
+            members = sorted({c for _, c, _ in group})
+            if self.loop_solver is None:
+                raise AlgebraicLoopError(
+                    f"algebraic loop {describe_cycle(cycle)} between components {members}: "
+                    f"loop iteration is switched off (loop_solver=None); put a delay on one of "
+                    f"its connections or enable loop_solver='fixed_point' or 'newton'", cycle)
+            fixed = [c for c in members if not self.comps[c].can_rollback]
+            if fixed:
+                raise AlgebraicLoopError(
+                    f"algebraic loop {describe_cycle(cycle)} cannot be iterated: components "
+                    f"{fixed} cannot save and restore their state (no rollback); put a delay on "
+                    f"one of its connections", cycle)
+
+    # ------------------------------------------------------------------ exchange
+    def connection_value(self, comp: str, port: str, tick: int) -> float | None:
+        """The value input ``comp.port`` reads at ``tick`` (None: unconnected)."""
+        feed = self.feeds.get((comp, port))
+        if feed is None:
+            return None
+        conn, delay = feed
+        o = self.specs[conn.source].output_index[conn.source_port]
+        if delay == 0 and conn.source in self.due:
+            value = self.y[conn.source][o]
+        else:
+            value = self.history[conn.source].output(o, tick - delay, conn.hold)
+            if value is None:  # before the delayed signal arrives
+                if conn.initial is not None:
+                    return conn.initial
+                spec = self.specs[comp]
+                return spec.inputs[spec.input_index[port]].start
+        return conn.gain * value + conn.bias
+
+    def _set_input(self, comp: str, port: str, tick: int) -> None:
+        value = self.connection_value(comp, port, tick)
+        if value is not None:
+            i = self.specs[comp].input_index[port]
+            if self.comps[comp].u[i] != value:
+                self.comps[comp].u[i] = value
+                self.fresh[comp] = False
+
+    def _evaluate(self, comp: str, tick: int) -> None:
+        if self.fresh.get(comp):
+            return
+        y = self._call(comp, tick, "outputs", self.comps[comp].outputs, tick)
+        bad = np.flatnonzero(~np.isfinite(y))
+        if bad.size:
+            port = self.specs[comp].outputs[bad[0]].name
+            raise SimulationFailure(f"output {comp}.{port} is {y[bad[0]]} at t = "
+                                    f"{self.plan.time_base.seconds(tick)} s", component=comp,
+                                    time=self.plan.time_base.seconds(tick),
+                                    signal=f"{comp}.{port}")
+        self.y[comp] = np.array(y, dtype=float)
+        self.fresh[comp] = True
+
+    def _call(self, comp: str, tick: int, what: str, fn, *args):
+        try:
+            return fn(*args)
+        except (InputError, SimulationFailure):
+            raise
+        except Exception as exc:
+            t = self.plan.time_base.seconds(tick)
+            raise SimulationFailure(f"component '{comp}' failed in {what} at t = {t} s: {exc}",
+                                    component=comp, time=t) from exc
+
+    def exchange(self, tick: int) -> None:
+        """Set inputs and evaluate outputs of the due components at ``tick``."""
+        self.due = {n for n in self.names if self.time[n] == tick}
+        self.fresh = {n: False for n in self.due}
+        for group, loop in self.port_groups:
+            members = [node for node in group if node[1] in self.due]
+            if not members:
+                continue
+            if loop and len(members) > 1:
+                self._solve_loop(members, tick)
+                continue
+            for kind, comp, port in members:
+                if kind == "in":
+                    self._set_input(comp, port, tick)
+                else:
+                    self._evaluate(comp, tick)
+        for n in self.due:
+            self._evaluate(n, tick)
+            self.history[n].append(tick, self.y[n], self.comps[n].u)
+
+    def _solve_loop(self, members: list[tuple[str, str, str]], tick: int) -> None:
+        tears = [(c, p) for kind, c, p in members if kind == "in"]
+        comps = sorted({c for _, c, _ in members})
+        saved = {c: self.comps[c].get_state() for c in comps}
+        index = [self.specs[c].input_index[p] for c, p in tears]
+
+        def trial(u_tear: np.ndarray) -> np.ndarray:
+            for (c, _), i, v in zip(tears, index, u_tear):
+                self.comps[c].u[i] = v
+            for c in comps:
+                self.comps[c].set_state(saved[c])
+                self.fresh[c] = False
+                self._evaluate(c, tick)
+            return np.array([self.connection_value(c, p, tick) for c, p in tears])
+
+        guess = np.array([self.comps[c].u[i] for (c, _), i in zip(tears, index)])
+        label = describe_cycle([f"{c}.{p}" for c, p in tears])
+        solution = solve_fixed_point(trial, guess, self.loop_solver or "fixed_point",
+                                     self.loop_tolerance, self.loop_max_iterations, label,
+                                     self.plan.time_base.seconds(tick))
+        trial(solution)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, tick: int) -> None:
+        """Step every due component from ``tick`` (Jacobi or Gauss-Seidel)."""
+        if self.algorithm == "jacobi":
+            order = [n for n in self.names if n in self.due]
+        else:
+            order = [n for n in self.gs_order if n in self.due]
+        stepped: dict[str, np.ndarray | None] = {}
+        for n in order:
+            comp = self.comps[n]
+            end = tick + self.plan.steps[n]
+            if self.algorithm == "gauss_seidel":
+                for port in self.specs[n].input_index:
+                    feed = self.feeds.get((n, port))
+                    if feed is None or feed[1] != 0 or feed[0].source not in stepped \
+                            or self.time[feed[0].source] != end:
+                        continue
+                    conn = feed[0]
+                    if stepped[conn.source] is None:
+                        src = self.comps[conn.source]
+                        stepped[conn.source] = np.asarray(self._call(
+                            conn.source, end, "outputs", src.outputs, end), dtype=float)
+                    o = self.specs[conn.source].output_index[conn.source_port]
+                    comp.u[self.specs[n].input_index[port]] = conn.convert(
+                        stepped[conn.source][o])
+            self._call(n, tick, "do_step", comp.do_step, tick)
+            self.time[n] = end
+            stepped[n] = None
+
+    # ------------------------------------------------------------------ recording
+    def sample(self, signals: Sequence[tuple[str, str, int]], tick: int) -> list[float]:
+        """Recorded values at ``tick`` (zero-order hold of each component's last point)."""
+        out = []
+        for kind, comp, i in signals:
+            h = self.history[comp]
+            out.append(h.held_output(i, tick) if kind == "out" else h.held_input(i, tick))
+        return out
+
+
+def _signals(system, record: Sequence[str] | None) -> list[tuple[str, str, int, str, str | None]]:
+    """(kind, component, index, name, unit) of the recorded signals (default: every port)."""
+    if record is None:
+        record = [f"{n}.{p.name}" for n, s in system.components.items()
+                  for p in s.outputs + s.inputs]
+    out = []
+    for name in record:
+        comp, _, port = name.partition(".")
+        spec = system.component(comp)
+        kind, p = spec.port(port)
+        if kind == "output":
+            out.append(("out", comp, spec.output_index[port], name, p.unit))
+        else:
+            out.append(("in", comp, spec.input_index[port], name, p.unit))
+    return out
+
+
+def run(system, stop_time: float, *, step: float | None = None,
+        algorithm: str = "gauss_seidel", record: Sequence[str] | None = None,
+        record_interval: float | None = None, output_dir: str | None = None,
+        loop_solver: str | None = "fixed_point", loop_tolerance: float = 1e-10,
+        loop_max_iterations: int = 100, progress: bool | None = None,
+        metadata: dict[str, Any] | None = None) -> Result:
+    """Co-simulate ``system`` from 0 to ``stop_time`` s and return the recorded :class:`Result`.
+
+    ``step`` is the communication step of components that give none; ``record`` the signals
+    ("component.port", default: every port) recorded every ``record_interval`` s (default: the
+    fastest step); ``output_dir`` also writes CSV, binary and metadata files
+    (:mod:`orchestrator.recording`). A failure raises :class:`SimulationFailure` whose
+    ``result`` attribute holds the steps computed before it (files marked incomplete).
+    """
+    if algorithm not in ALGORITHMS:
+        raise InputError(f"algorithm must be one of {ALGORITHMS}, got '{algorithm}'")
+    if loop_solver not in LOOP_SOLVERS:
+        raise InputError(f"loop_solver must be one of {LOOP_SOLVERS}, got '{loop_solver}'")
+    plan_ = plan(system, stop_time, step, record_interval)
+    signals = _signals(system, record)
+    ex = _Exchange(system, plan_, algorithm, loop_solver, loop_tolerance, loop_max_iterations)
+    meta = {"system": system.describe(), "algorithm": algorithm, "loop_solver": loop_solver,
+            "timing": plan_.report(system), "unconnected_inputs": system.unconnected_inputs()}
+    meta |= dict(metadata or {})
+    recorder = Recorder([s[3] for s in signals], [s[4] for s in signals], output_dir, meta)
+    tb = plan_.time_base
+    started = wallclock.perf_counter()
+    bar = tqdm(total=round(stop_time, 12), unit="s(sim)", delay=3.0, leave=False,
+               disable=progress is False, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s")
+    tick = 0
+    try:
+        for name, spec in system.components.items():
+            ex.comps[name] = spec.instantiate(tb, plan_.steps[name])
+        ex.check_loops()
+        for comp in ex.comps.values():
+            comp.initialize()
+        sig = [(k, c, i) for k, c, i, _, _ in signals]
+        while True:
+            ex.exchange(tick)
+            if tick % plan_.record == 0:
+                recorder.write(tb.seconds(tick), ex.sample(sig, tick))
+                bar.update(tb.seconds(tick) - bar.n)
+            if tick >= plan_.stop:
+                break
+            ex.step(tick)
+            next_record = (tick // plan_.record + 1) * plan_.record
+            tick = min(min(ex.time.values()), next_record, plan_.stop)
+            if tick % 4096 == 0:
+                for h in ex.history.values():
+                    h.trim(min(ex.time.values()))
+    except (SimulationFailure, KeyboardInterrupt) as exc:
+        failure = exc if isinstance(exc, SimulationFailure) else SimulationFailure(
+            f"interrupted at t = {tb.seconds(tick)} s", time=tb.seconds(tick))
+        failure.result = recorder.close(False, _wall(started) | {"error": str(failure)})
+        raise failure from exc
+    except InputError:
+        recorder.close(False, _wall(started) | {"error": "invalid input"})
+        raise
+    finally:
+        bar.close()
+        for comp in ex.comps.values():
+            comp.terminate()
+    return recorder.close(True, _wall(started))
+
+
+def _wall(started: float) -> dict:
+    return {"wall_time": wallclock.perf_counter() - started}
+

@@ -1,0 +1,110 @@
+"""Recording: chosen signals at a chosen rate, kept in memory and written incrementally.
+
+With an output directory the recorder writes, row by row while the run goes on:
+
+* ``results.csv``: a header ``time [s],motor.flange.w [rad/s],...`` then one row per instant;
+* ``results.bin``: the same rows as raw little-endian float64 (time first), described by
+  ``results.bin.json`` (columns, units, dtype, row count) - read it with :func:`read_binary`;
+* ``metadata.json``: system, effective timing, versions, wall time, ``complete: true/false``.
+
+A file that looks complete is complete: data are written to ``*.part`` names and renamed when
+the run ends - to ``results.csv``/``results.bin`` after a complete run, to
+``results.incomplete.csv``/``results.incomplete.bin`` after a failed one (which keeps every row
+computed before the failure). JSON files are written to a temporary name and renamed.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from orchestrator.result import Result
+
+_FLUSH_ROWS = 1000
+
+
+def versions() -> dict[str, str]:
+    """Versions of the software that shapes results."""
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for dist in ("smcosim", "casadi", "fmpy", "numpy", "scipy"):
+        try:
+            out[dist] = importlib_metadata.version(dist)
+        except importlib_metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (temporary name, then rename)."""
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=2, default=str))
+    os.replace(tmp, path)
+
+
+def read_binary(path: str | os.PathLike) -> Result:
+    """Read ``results.bin`` (or ``results.incomplete.bin``) with its JSON header."""
+    path = Path(path)
+    header = json.loads(path.with_name(path.name + ".json").read_text())
+    data = np.fromfile(path, dtype="<f8").reshape(-1, len(header["columns"]))
+    names = header["columns"][1:]
+    return Result(data[:, 0], {n: data[:, j + 1] for j, n in enumerate(names)},
+                  dict(zip(names, header["units"][1:])), complete=header["complete"])
+
+
+class Recorder:
+    """Collects rows ``(t, values)``; see the module docstring for the files."""
+
+    def __init__(self, names: Sequence[str], units: Sequence[str | None],
+                 directory: str | os.PathLike | None = None, metadata: dict | None = None):
+        self.names, self.units = list(names), list(units)
+        self.times: list[float] = []
+        self.rows: list[list[float]] = []
+        self.metadata = dict(metadata or {})
+        self.directory = Path(directory) if directory is not None else None
+        self._csv = self._bin = None
+        if self.directory is not None:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self._csv = open(self.directory / "results.csv.part", "w", encoding="utf-8")
+            self._bin = open(self.directory / "results.bin.part", "wb")
+            header = ["time [s]"] + [f"{n} [{u if u is not None else ''}]"
+                                     for n, u in zip(self.names, self.units)]
+            self._csv.write(",".join(header) + "\n")
+
+    def write(self, t: float, values: Sequence[float]) -> None:
+        """Append the row at time ``t`` s."""
+        self.times.append(t)
+        self.rows.append(list(values))
+        if self._csv is not None:
+            row = [t] + list(values)
+            self._csv.write(",".join(repr(float(v)) for v in row) + "\n")
+            self._bin.write(np.asarray(row, dtype="<f8").tobytes())
+            if len(self.rows) % _FLUSH_ROWS == 0:
+                self._csv.flush()
+                self._bin.flush()
+
+    def close(self, complete: bool, extra: dict | None = None) -> Result:
+        """Finish the files (renamed complete or incomplete) and return the result."""
+        data = np.array(self.rows, dtype=float).reshape(len(self.times), len(self.names))
+        meta = self.metadata | dict(extra or {}) | {"complete": complete,
+                                                    "rows": len(self.times),
+                                                    "versions": versions()}
+        result = Result(np.array(self.times), {n: data[:, j] for j, n in enumerate(self.names)},
+                        dict(zip(self.names, self.units)), complete, meta)
+        if self._csv is not None:
+            self._csv.close()
+            self._bin.close()
+            stem = "results" if complete else "results.incomplete"
+            os.replace(self.directory / "results.csv.part", self.directory / f"{stem}.csv")
+            os.replace(self.directory / "results.bin.part", self.directory / f"{stem}.bin")
+            write_json(self.directory / f"{stem}.bin.json",
+                       {"columns": ["time"] + self.names, "units": ["s"] + self.units,
+                        "dtype": "<f8", "rows": len(self.times), "complete": complete})
+            write_json(self.directory / "metadata.json", meta)
+            self._csv = self._bin = None
+        return result
