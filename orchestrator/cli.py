@@ -15,6 +15,7 @@ from models.errors import InputError, SimulationFailure
 #: sub-command name -> module implementing it
 COMMAND_MODULES = {
     "blocks": "orchestrator.commands.blocks",
+    "export": "orchestrator.commands.export",
     "check": "orchestrator.commands.check",
     "run": "orchestrator.commands.run",
 }
