@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from models import registry
+from models.block import BlockBuilder
 
 M, m, l, g = 2.0, 0.1, 0.5, 9.81                    # Table 5.1
 R_a, K_T, K_b, b_visc = 0.47, 0.041, 0.041, 0.01     # Table 4.1 (b: errata)
@@ -280,3 +281,40 @@ def test_smc_speed_loop_keeps_a_loaded_motor_inside_the_boundary_layer():
     error = 100.0 - x[1, -1]
     assert error == pytest.approx(R_a * tau / K_T / (eta / phi + 1 / K_m), rel=1e-3)
     assert error < 0.1 * phi
+
+
+# ---------------------------------------------------------------- path controller
+def lagged_unicycle():
+    """Test plant: a vehicle on a straight path along +x at speed V, its yaw rate following the
+    command through a first-order lag (the drive); outputs the path errors of the contract."""
+    b = BlockBuilder("unicycle", "lagged", "test vehicle for the path controller")
+    V = b.parameter("V", "m/s", 0.8, "speed")
+    lag = b.parameter("tau", "s", 0.05, "yaw-rate lag of the drive")
+    command = b.input("yaw_rate_cmd", "rad/s", 0.0, "yaw-rate command")
+    y = b.state("y_pos", "m", 0.0, "lateral position, the path is y = 0")
+    heading = b.state("heading", "rad", 0.0, "heading from +x")
+    yaw_rate = b.state("yaw", "rad/s", 0.0, "yaw rate")
+    b.der(y, V * ca.sin(heading))
+    b.der(heading, yaw_rate)
+    b.der(yaw_rate, (command - yaw_rate) / lag)
+    # the path (the x axis) seen from the vehicle: to its left when y < 0
+    b.output("e_p", "m", -y * ca.cos(heading), "lateral offset of the path")
+    b.output("e_theta", "rad", -heading, "path heading minus vehicle heading")
+    b.output("e_p_dot", "m/s", -V * ca.sin(heading) * ca.cos(heading) + y * ca.sin(heading)
+             * yaw_rate, "rate of e_p")
+    b.output("e_theta_dot", "rad/s", -yaw_rate, "rate of e_theta")
+    return b.build()
+
+
+@pytest.mark.parametrize("level", ["p", "smc_decoupled", "smc_hyper"])
+def test_path_controllers_bring_the_vehicle_onto_a_straight_path(level):
+    """Sign conventions of the contract in a loop: from 0.1 m right of the path every level
+    steers onto it (the hyper level slowly: on s = 0 with e_p_dot ~ V e_theta the remaining
+    motion has a slow pole near -lambda1 V / (V + lambda2), about -0.08 1/s)."""
+    plant = lagged_unicycle()
+    controller = registry.create("path_controller", level)
+    wires = {name: name for name in ("e_p", "e_theta", "e_p_dot", "e_theta_dot")}
+    loop = closed_loop(plant, controller, wires, {"yaw_rate_cmd": "yaw_rate_cmd"})
+    x = cvodes(loop, start(loop, y_pos=0.1), np.linspace(0, 60, 61))
+    assert abs(x[0, -1]) < 5e-3 and abs(x[1, -1]) < 5e-3
+    assert np.max(np.abs(x[0])) <= 0.1 + 1e-9  # it heads towards the path from the start
