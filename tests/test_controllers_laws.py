@@ -25,10 +25,6 @@ def relay_gain(eta, surface, error):
     return eta if surface * error > 0 else -eta
 
 
-def sat(value):
-    return float(np.clip(value, -1.0, 1.0))
-
-
 # ---------------------------------------------------------------- position_controller
 @pytest.mark.parametrize("r, y, y_dot", [(1.0, 0.5, 0.0), (1.0, 0.5, 100.0),
                                          (-1.0, -0.5, 0.0), (-1.0, -0.5, -100.0),
