@@ -18,6 +18,7 @@ COMMAND_MODULES = {
     "export": "orchestrator.commands.export",
     "check": "orchestrator.commands.check",
     "run": "orchestrator.commands.run",
+    "sweep": "orchestrator.commands.sweep",
 }
 
 
