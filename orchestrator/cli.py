@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from models.errors import InputError, SimulationFailure
@@ -54,6 +55,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a defect of ours: one paragraph, traceback on request
+        if os.environ.get("SMCOSIM_DEBUG"):
+            raise
+        print(f"internal error ({type(exc).__name__}): {str(exc).splitlines()[0] if str(exc) else ''}"
+              f" - please report it; set SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
         return 1
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from models.errors import SimulationFailure
 from orchestrator import metrics as M
 from orchestrator.build import build_system, recorded_signals
+from orchestrator.compiled import CompiledSystem
 from orchestrator.plots import draw
 from orchestrator.report import CaseOutcome, evaluate_expectations, write_report
 from orchestrator.scenario import Metric, Scenario, SourceMap, cases
@@ -85,19 +86,47 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     started = time.perf_counter()
     error, result, complete = None, None, True
     try:
-        result = system.run(exp.stop, start_time=exp.start, master=exp.master,
-                            record=recorded_signals(scenario, system),
-                            record_step=exp.record_step, output=results_dir / slug(label),
-                            progress=progress)
+        if exp.mode == "fused":
+            result = _run_fused(system, scenario, label)
+        elif exp.mode == "compiled":
+            result = CompiledSystem(system, exp.step, exp.record_step).simulate(
+                exp.stop, exp.record_step, recorded_signals(scenario, system))
+        else:
+            result = system.run(exp.stop, algorithm=exp.master,
+                                record=recorded_signals(scenario, system),
+                                record_interval=exp.record_step,
+                                output_dir=str(results_dir / slug(label)), progress=progress,
+                                metadata={"scenario": scenario.name, "case": label})
     except SimulationFailure as exc:
         error, complete = str(exc), False
         result = getattr(exc, "result", None)
     wall = time.perf_counter() - started
     values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
     row_col = label.split(" / ", 1) + [""]
-    timing = list(getattr(result, "metadata", {}).get("connections", [])) if result else []
+    timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
                        else "", values, complete, error, timing, wall), result
+
+
+def _run_fused(system: Any, scenario: Scenario, label: str) -> Any:
+    """The monolithic run: one CasADi ODE integrated by CVODES (all-symbolic systems)."""
+    exp = scenario.experiment
+    fused = system.fuse()
+    try:
+        return fused.simulate(exp.stop, exp.record_step or exp.step,
+                              signals=recorded_signals(scenario, system))
+    except RuntimeError as exc:  # CVODES failure inside CasADi
+        raise SimulationFailure(f"case {label}: the fused CVODES integration failed: "
+                                f"{str(exc).splitlines()[-1]}") from None
+
+
+def _timing_rows(metadata: dict) -> list[dict]:
+    """Effective timing of every connection, as rows for the report."""
+    timing = metadata.get("timing", {})
+    rows = timing.get("connections", []) if isinstance(timing, dict) else []
+    return [{"connection": f"{r['from']} -> {r['to']}", "timing": r.get("timing", ""),
+             "units": " -> ".join(str(u) for u in r.get("unit", []))}
+            for r in rows if isinstance(r, dict) and "from" in r]
 
 
 def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,

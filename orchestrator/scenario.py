@@ -110,10 +110,15 @@ class Connection(_Strict):
 class Experiment(_Strict):
     """Start/stop time, default communication step, master algorithm, recording step."""
 
-    start: float = 0.0
+    start: Literal[0, 0.0] = Field(0.0, description="start time in s (runs start at 0)")
     stop: float = Field(..., gt=0)
     step: float = Field(0.001, gt=0, description="default communication step in s")
     master: Literal["gauss_seidel", "jacobi"] = "gauss_seidel"
+    mode: Literal["cosim", "compiled", "fused"] = Field(
+        "cosim", description="cosim: the master steps every component; compiled: the same "
+                             "sampled-data semantics as one CasADi step function (all-symbolic "
+                             "systems, fast); fused: one continuous CasADi ODE integrated by "
+                             "CVODES (the monolithic reference)")
     record_step: float | None = Field(None, gt=0)
 
     @model_validator(mode="after")

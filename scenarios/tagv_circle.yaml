@@ -31,14 +31,17 @@ components:
     level: differential
   loop_R: {block: speed_loop, level: pi}
   loop_L: {block: speed_loop, level: pi}
-  motor_R: {block: dc_motor, level: first_order}
-  motor_L: {block: dc_motor, level: first_order}
+  # In the vehicle the motor's viscous friction is its own plus the reflected track-side friction
+  # (A.3): b = b_m + n^2 b_L = 0 + 0.1/256 N m s/rad (Table 4.1); the 0.01 of the motor study is a
+  # damping load, not drive friction.
+  motor_R: {block: dc_motor, level: first_order, parameters: {b: 3.90625e-4}}
+  motor_L: {block: dc_motor, level: first_order, parameters: {b: 3.90625e-4}}
   gear_R: {block: gearbox, level: ideal}
   gear_L: {block: gearbox, level: ideal}
   vehicle:
     block: tracked_vehicle
     level: slip_kinematic
-    start: {y: -0.1, slip_R: 0.02, slip_L: 0.0}
+    start: {py: -0.1, slip_R: 0.02, slip_L: 0.0}
 connections:
   # true pose -> reference path (look-ahead target) and camera
   - {from: vehicle.x, to: path.pose.x}

@@ -9,8 +9,8 @@ components:
   kinematics: {block: inverse_kinematics, level: differential}
   loop_R: {block: speed_loop, level: pi}
   loop_L: {block: speed_loop, level: pi}
-  motor_R: {block: dc_motor, level: first_order}
-  motor_L: {block: dc_motor, level: first_order}
+  motor_R: {block: dc_motor, level: first_order, parameters: {b: 3.90625e-4}}
+  motor_L: {block: dc_motor, level: first_order, parameters: {b: 3.90625e-4}}
   gear_R: {block: gearbox, level: ideal}
   gear_L: {block: gearbox, level: ideal}
   vehicle:
