@@ -98,7 +98,7 @@ class FmuSpec(ComponentSpec):
     kind = "fmu"
 
     def __init__(self, name: str, path: str, *, parameters: Mapping[str, float] | None = None,
-                 step: float | None = None, interface: str | None = None, substeps: int = 10,
+                 start: Mapping[str, float] | None = None, step: float | None = None, interface: str | None = None, substeps: int = 10,
                  units: Mapping[str, str] | None = None,
                  feedthrough: Mapping[str, tuple[str, ...]] | None = None):
         self.name, self.path = name, Path(path)
@@ -120,12 +120,12 @@ class FmuSpec(ComponentSpec):
         self.fmi_major = md.fmiMajorVersion
         reals = {v.name: v for v in md.modelVariables if v.type in _REAL_TYPES}
         units = dict(units or {})
-        tunable = {n for n, v in reals.items() if v.causality == "parameter"}
         self._check_names(units, "units", {n for n, v in reals.items()
                                            if v.causality in ("input", "output")})
-        self.parameters = dict(parameters or {})
-        self._check_names(self.parameters, "parameters", tunable | {
-            n for n, v in reals.items() if v.causality == "input"})
+        self.parameters = dict(parameters or {}) | dict(start or {})  # set before initialising
+        self._check_names(self.parameters, "parameters/start", {
+            n for n, v in reals.items() if v.causality not in ("output", "independent")
+            and v.variability != "constant"})
         self.vr = {n: v.valueReference for n, v in reals.items()}
 
         def port(v) -> Port:

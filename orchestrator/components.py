@@ -27,6 +27,7 @@ import numpy as np
 from models import registry
 from models.block import CONNECTOR_KINDS, Block
 from models.errors import InputError
+from orchestrator.integration import rk4
 from orchestrator.timing import TimeBase
 
 
@@ -267,15 +268,7 @@ class BlockComponent(Component):
                          (("t", blk.t), ("x", blk.x), ("z", blk.z), ("u", blk.u), ("p", blk.p)))
         spec: BlockSpec = self.spec  # type: ignore[assignment]
         if spec.solver == "rk4":
-            dt = h / spec.substeps
-            xk = x
-            for i in range(spec.substeps):  # classical RK4
-                ti = t + i * dt
-                k1 = f(ti, xk, z, u, p)
-                k2 = f(ti + dt / 2, xk + dt / 2 * k1, z, u, p)
-                k3 = f(ti + dt / 2, xk + dt / 2 * k2, z, u, p)
-                k4 = f(ti + dt, xk + dt * k3, z, u, p)
-                xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            xk = rk4(f, t, x, z, u, p, h, spec.substeps)
             return ca.Function(f"{spec.name}_rk4", [t, x, z, u, p], [xk])
         tau = ca.SX.sym("tau")
         dae = {"x": x, "p": ca.vertcat(t, z, u, p), "t": tau, "ode": f(t + tau, x, z, u, p)}

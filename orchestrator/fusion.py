@@ -30,6 +30,7 @@ import numpy as np
 
 from models.errors import InputError
 from orchestrator.components import BlockSpec
+from orchestrator.integration import rk4
 from orchestrator.loops import AlgebraicLoopError, describe_cycle, topological_groups
 from orchestrator.result import Result
 from orchestrator.timing import TimeBase, derive_tick
@@ -128,8 +129,16 @@ class FusedSystem:
                  inputs: Mapping[str, float] | None = None,
                  parameters: Mapping[str, float] | None = None,
                  start: Mapping[str, float] | None = None, signals: Sequence[str] | None = None,
-                 rtol: float = 1e-10, atol: float = 1e-12) -> Result:
-        """Integrate from 0 to ``stop_time`` s with CVODES, record every ``record_interval``."""
+                 rtol: float = 1e-10, atol: float = 1e-12, method: str = "cvodes",
+                 substeps: int = 10) -> Result:
+        """Integrate from 0 to ``stop_time`` s, record every ``record_interval``.
+
+        ``method`` "cvodes" (error-controlled, ``rtol``/``atol``) or "rk4": ``substeps``
+        classical RK4 steps per grid interval, for switching systems (relays, clipping) on
+        which CVODES stalls.
+        """
+        if method not in ("cvodes", "rk4"):
+            raise InputError(f"method must be 'cvodes' or 'rk4', got '{method}'")
         periods = {f"sample period of '{up.component}'": up.period for up in self.updates}
         tb = TimeBase(derive_tick({"record interval": record_interval, "stop time": stop_time}
                                   | periods))
@@ -150,8 +159,12 @@ class FusedSystem:
             tau = ca.SX.sym("tau")
             dae = {"x": self.x, "t": tau, "p": ca.vertcat(t0, self.z, self.u, self.p),
                    "ode": ca.substitute(self.ode, self.t, t0 + tau)}
-            step = ca.integrator(f"{self.name}_fused", "cvodes", dae, 0.0, h,
-                                 {"abstol": atol, "reltol": rtol, "max_num_steps": 200000})
+            if method == "cvodes":
+                integ = ca.integrator(f"{self.name}_fused", "cvodes", dae, 0.0, h,
+                                      {"abstol": atol, "reltol": rtol, "max_num_steps": 200000})
+                step = lambda x0, p: integ(x0=x0, p=p)["xf"]  # noqa: E731
+            else:
+                step = self._rk4(h, int(substeps))
         times, rows_out = [], []
         for k in range(0, stop + 1, grid):
             t = tb.seconds(k)
@@ -163,12 +176,22 @@ class FusedSystem:
                 times.append(t)
                 rows_out.append(y[rows])
             if k < stop and step is not None:
-                x = np.asarray(step(x0=x, p=np.concatenate([[t], z, u, p]))["xf"]).ravel()
+                x = np.asarray(step(x, np.concatenate([[t], z, u, p]))).ravel()
         data = np.array(rows_out).reshape(len(times), len(rows))
         return Result(np.array(times), {n: data[:, j] for j, n in enumerate(names)},
                       {n: self.units.get(n) for n in names},
-                      metadata={"reference": "fused CasADi model, CVODES", "rtol": rtol,
-                                "atol": atol})
+                      metadata={"reference": f"fused CasADi model, {method}", "rtol": rtol,
+                                "atol": atol, "substeps": substeps})
+
+    def _rk4(self, h: float, substeps: int) -> ca.Function:
+        """x(t0 + h) from (x, [t0, z, u, p]) by classical RK4 sub-steps."""
+        pars = ca.SX.sym("pars", 1 + self.z.numel() + self.u.numel() + self.p.numel())
+        t0 = pars[0]
+        nz, nu = self.z.numel(), self.u.numel()
+        z, u, p = pars[1:1 + nz], pars[1 + nz:1 + nz + nu], pars[1 + nz + nu:]
+        x = ca.SX.sym("x", self.x.numel())
+        xk = rk4(self.f, t0, x, z, u, p, h, substeps)
+        return ca.Function(f"{self.name}_rk4", [x, pars], [xk])
 
 
 def fuse(system, free_inputs: Mapping[str, float] | None = None) -> FusedSystem:

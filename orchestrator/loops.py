@@ -16,6 +16,7 @@ master's ``loop_solver`` is None, or a component cannot roll back) the run does 
 """
 from __future__ import annotations
 
+import heapq
 from typing import Callable, Hashable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -89,6 +90,37 @@ def topological_groups(nodes: Iterable[Node],
     rank = {n: i for i, n in enumerate(nodes)}
     groups = strongly_connected_components(nodes, edges)[::-1]
     return [sorted(g, key=rank.__getitem__) for g in groups]
+
+
+def prioritised_groups(nodes: Iterable[Node], edges: Mapping[Node, Iterable[Node]],
+                       priority: Callable[[Sequence[Node]], int]) -> list[list[Node]]:
+    """SCCs in a topological order that, among the groups ready at each point, takes the one
+    of lowest ``priority`` first (then the earliest in ``nodes``): Kahn's algorithm on the
+    condensation. The master uses it to set inputs before evaluating outputs."""
+    nodes = list(nodes)
+    rank = {n: i for i, n in enumerate(nodes)}
+    groups = [sorted(g, key=rank.__getitem__) for g in strongly_connected_components(nodes,
+                                                                                       edges)]
+    owner = {n: gi for gi, g in enumerate(groups) for n in g}
+    succ: list[set[int]] = [set() for _ in groups]
+    indegree = [0] * len(groups)
+    for v, targets in edges.items():
+        for w in targets:
+            a, b = owner[v], owner[w]
+            if a != b and b not in succ[a]:
+                succ[a].add(b)
+                indegree[b] += 1
+    ready = [(priority(g), rank[g[0]], gi) for gi, g in enumerate(groups) if not indegree[gi]]
+    heapq.heapify(ready)
+    order = []
+    while ready:
+        *_, gi = heapq.heappop(ready)
+        order.append(groups[gi])
+        for b in succ[gi]:
+            indegree[b] -= 1
+            if not indegree[b]:
+                heapq.heappush(ready, (priority(groups[b]), rank[groups[b][0]], b))
+    return order
 
 
 def is_loop(group: Sequence[Node], edges: Mapping[Node, Iterable[Node]]) -> bool:

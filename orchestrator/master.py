@@ -35,7 +35,7 @@ from models.errors import InputError, SimulationFailure
 from orchestrator.components import Component
 from orchestrator.connections import Connection, OutputHistory
 from orchestrator.loops import (AlgebraicLoopError, cycle_order, describe_cycle, is_loop,
-                                solve_fixed_point, topological_groups)
+                                prioritised_groups, solve_fixed_point, topological_groups)
 from orchestrator.recording import Recorder
 from orchestrator.result import Result
 from orchestrator.timing import TimeBase, derive_tick
@@ -125,7 +125,10 @@ class _Exchange:
         keep = max(plan_.delays + [0]) + 2 * max(plan_.steps.values()) + plan_.record
         self.history = {n: OutputHistory(keep) for n in self.names}
         self.y = {n: np.zeros(len(self.specs[n].outputs)) for n in self.names}
-        self.fresh: dict[str, bool] = {}
+        self.dirty: dict[str, bool] = {}  # an input changed since the last evaluation
+        self.stale: dict[str, set[str]] = {}  # outputs an input change has invalidated
+        self.dependents = {n: {i: {o for o, ins in self.specs[n].feedthrough.items() if i in ins}
+                               for i in self.specs[n].input_index} for n in self.names}
         self.time = {n: 0 for n in self.names}
         self.due: set[str] = set()
         self._build_graphs()
@@ -148,7 +151,9 @@ class _Exchange:
                     ("in", c.target, c.target_port))
                 comp_edges.setdefault(c.source, []).append(c.target)
         self.port_edges = edges
-        self.port_groups = [(g, is_loop(g, edges)) for g in topological_groups(nodes, edges)]
+        inputs_first = prioritised_groups(  # fewer re-evaluations of fed-through outputs
+            nodes, edges, lambda g: 0 if all(kind == "in" for kind, _, _ in g) else 1)
+        self.port_groups = [(g, is_loop(g, edges)) for g in inputs_first]
         self.loops = [g for g, loop in self.port_groups if loop]
         self.gs_order = [n for g in topological_groups(self.names, comp_edges) for n in g]
 
@@ -194,10 +199,12 @@ class _Exchange:
             i = self.specs[comp].input_index[port]
             if self.comps[comp].u[i] != value:
                 self.comps[comp].u[i] = value
-                self.fresh[comp] = False
+                self.dirty[comp] = True
+                self.stale[comp] |= self.dependents[comp][port]
 
-    def _evaluate(self, comp: str, tick: int) -> None:
-        if self.fresh.get(comp):
+    def _evaluate(self, comp: str, tick: int, port: str | None = None) -> None:
+        """Evaluate outputs unless ``port`` (None: all outputs) is still valid."""
+        if not self.dirty[comp] or (port is not None and port not in self.stale[comp]):
             return
         y = self._call(comp, tick, "outputs", self.comps[comp].outputs, tick)
         bad = np.flatnonzero(~np.isfinite(y))
@@ -208,7 +215,8 @@ class _Exchange:
                                     time=self.plan.time_base.seconds(tick),
                                     signal=f"{comp}.{port}")
         self.y[comp] = np.array(y, dtype=float)
-        self.fresh[comp] = True
+        self.dirty[comp] = False
+        self.stale[comp] = set()
 
     def _call(self, comp: str, tick: int, what: str, fn, *args):
         try:
@@ -223,7 +231,8 @@ class _Exchange:
     def exchange(self, tick: int) -> None:
         """Set inputs and evaluate outputs of the due components at ``tick``."""
         self.due = {n for n in self.names if self.time[n] == tick}
-        self.fresh = {n: False for n in self.due}
+        self.dirty = {n: True for n in self.due}
+        self.stale = {n: set(self.specs[n].output_index) for n in self.due}
         for group, loop in self.port_groups:
             members = [node for node in group if node[1] in self.due]
             if not members:
@@ -235,7 +244,7 @@ class _Exchange:
                 if kind == "in":
                     self._set_input(comp, port, tick)
                 else:
-                    self._evaluate(comp, tick)
+                    self._evaluate(comp, tick, port)
         for n in self.due:
             self._evaluate(n, tick)
             self.history[n].append(tick, self.y[n], self.comps[n].u)
@@ -251,7 +260,7 @@ class _Exchange:
                 self.comps[c].u[i] = v
             for c in comps:
                 self.comps[c].set_state(saved[c])
-                self.fresh[c] = False
+                self.dirty[c] = True
                 self._evaluate(c, tick)
             return np.array([self.connection_value(c, p, tick) for c, p in tears])
 
