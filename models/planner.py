@@ -115,6 +115,14 @@ def cubic() -> Block:
     goal_x = b.input("goal.x", "m", 1.0, "x of the delivered target pose b")
     goal_y = b.input("goal.y", "m", 0.0, "y of the delivered target pose b")
     goal_theta = b.input("goal.theta", "rad", 0.0, "heading of the delivered target pose b")
+    origin = [b.input(f"origin.{k}", unit, 0.0, f"{k} of the pose the vision fix saw (the "
+                      "recovery path starts there when plan_from_fix = 1)")
+              for k, unit in (("x", "m"), ("y", "m"), ("theta", "rad"))]
+    from_fix = b.parameter(
+        "plan_from_fix", "1", 0.0,
+        "0: the recovery path starts at the current estimated pose (PRODUCT.md 4a; the path "
+        "errors are then zero at every re-plan); 1: it starts at the pose the delayed fix saw, "
+        "so the drift since the capture shows up as path error", min=0.0, max=1.0)
     period = b.parameter("T_frame", "s", T_FRAME_DEFAULT,
                          "re-planning period, the vision frame period", min=0.0)
     min_reach = b.parameter(
@@ -134,11 +142,13 @@ def cubic() -> Block:
                     for i, unit in enumerate(("1/m2", "1/m", "1", "m"))]
     b.sampled(period)
 
-    # re-plan: the goal in the vehicle frame, path from (0, 0) heading 0 (6.1)-(6.2)
-    reach, offset = to_local(goal_x, goal_y, est_x, est_y, est_theta)
-    turn = clip(wrap_angle(goal_theta - est_theta), -max_turn, max_turn)
+    # re-plan: the goal in the start pose's frame, path from (0, 0) heading 0 (6.1)-(6.2)
+    start = [ca.if_else(from_fix > 0.5, o, e)
+             for o, e in zip(origin, (est_x, est_y, est_theta))]
+    reach, offset = to_local(goal_x, goal_y, *start)
+    turn = clip(wrap_angle(goal_theta - start[2]), -max_turn, max_turn)
     planned = cubic_coefficients(0.0, 0.0, 0.0, ca.fmax(reach, min_reach), offset, turn)
-    for state, value in zip(frame + coefficients, [est_x, est_y, est_theta, *planned]):
+    for state, value in zip(frame + coefficients, [*start, *planned]):
         b.update(state, value)
 
     # the current estimate in the plan frame and the path there

@@ -21,7 +21,7 @@ components:
   planner:
     block: planner
     level: cubic
-    parameters: {T_frame: 0.1}
+    parameters: {T_frame: 0.1, plan_from_fix: 1.0}
   controller:
     block: path_controller
     level: smc_hyper
@@ -65,6 +65,9 @@ connections:
   - {from: vision.goal.x, to: planner.goal.x}
   - {from: vision.goal.y, to: planner.goal.y}
   - {from: vision.goal.theta, to: planner.goal.theta}
+  - {from: vision.fix.x, to: planner.origin.x}
+  - {from: vision.fix.y, to: planner.origin.y}
+  - {from: vision.fix.theta, to: planner.origin.theta}
   - {from: planner.e_p, to: controller.e_p}
   - {from: planner.e_theta, to: controller.e_theta}
   - {from: planner.e_p_dot, to: controller.e_p_dot}
@@ -87,6 +90,7 @@ experiment:
   stop: 25.0
   step: 0.001
   record_step: 0.01
+  mode: compiled
 record: [vehicle.x, vehicle.y, vehicle.theta, path.error, vision.estimate.x, vision.estimate.y,
          planner.e_p, planner.e_theta, controller.yaw_rate_cmd, controller.s1, controller.s2,
          controller.s, loop_R.v, loop_L.v, motor_R.pin.i, motor_L.pin.i, vehicle.track_R.f,
