@@ -19,6 +19,8 @@ COMMAND_MODULES = {
     "export": "orchestrator.commands.export",
     "check": "orchestrator.commands.check",
     "run": "orchestrator.commands.run",
+    "export-ssp": "orchestrator.commands.export_ssp",
+    "import-ssp": "orchestrator.commands.import_ssp",
     "sweep": "orchestrator.commands.sweep",
 }
 

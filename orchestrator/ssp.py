@@ -1,0 +1,593 @@
+"""SSP 1.0 interchange: a scenario <-> an ``.ssp`` archive (SystemStructure.ssd + FMUs).
+
+Export (:func:`export_ssp`) builds the scenario's system and writes ``SystemStructure.ssd``:
+
+* one ``ssd:Component`` per component and per stimulus, each exported as an FMI 2.0
+  Co-Simulation FMU into ``resources/`` (:func:`fmus.export.export_fmu`; components with equal
+  equations and values share one file); the FMU integrates like the scenario's component
+  (``rk4`` with the same sub-step, or the error-controlled solver for ``cvodes``), and has the
+  scenario's parameter and start values as defaults - so tools that ignore parameter bindings
+  (FMPy's ``simulate_ssp``) still run the same system;
+* connectors with their units (``ssc:Real unit``; every unit defined in ``ssd:Units`` by its SI
+  base-unit exponents), every output and every connected input;
+* connections port to port (physical connectors expanded), ``scale``/``offset`` as
+  ``ssc:LinearTransformation`` (applied after unit conversion, as in smcosim);
+* parameter bindings: the scenario's parameter values inline (``ssv:ParameterSet``);
+* ``DefaultExperiment`` start/stop; what SSP has no element for is kept in annotations of type
+  ``org.smcosim.*``: per connection its delay and extrapolation, per component its
+  communication step and origin, and the rest of the scenario (step, master, record, metrics,
+  plots, expectations, notes) at the top.
+
+Import (:func:`import_ssp`) reads an ``.ssp`` (ours or another tool's, e.g. following FMPy's
+conventions: ``.ssv`` parameter files in ``resources/``, ``ssm`` parameter mappings, bindings on
+the system with ``component.variable`` names) and writes a scenario YAML whose components are
+the FMUs, extracted next to it into ``<scenario stem>_fmus/``. Not supported (InputError):
+nested systems, system-level connectors, non-FMU components, non-numeric parameters.
+
+Archives are read with safety limits: no absolute or ``..`` member names, at most
+:data:`MAX_MEMBERS` members and :data:`MAX_BYTES` uncompressed bytes, XML parsed without
+entity expansion or network access. Only referenced members are extracted, each written to a
+temporary name and renamed; the FMUs built on export live in a private temporary folder that is
+removed afterwards.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pathlib
+import re
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+from lxml import etree
+
+from models import units as unit_lib
+from models.errors import InputError
+from orchestrator.build import build_system
+from orchestrator.components import BlockSpec
+from orchestrator.scenario import Scenario, SourceMap, cases
+from orchestrator.system import System
+
+NS = {"ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+      "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+      "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+      "ssb": "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"}
+#: namespace of our annotation payloads
+SMC_NS = "https://smcosim.org/ssp/1"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+SSD_NAME = "SystemStructure.ssd"
+MAX_MEMBERS = 10_000
+MAX_BYTES = 2 << 30  # 2 GiB uncompressed
+#: scenario keys kept in the top-level annotation (the rest is the system itself)
+SCENARIO_REST = ("description", "thesis", "record", "plots", "metrics", "expectations", "notes")
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix] if prefix != 'smc' else SMC_NS}}}{tag}"
+
+
+def _num(value: float) -> str:
+    return repr(float(value))
+
+
+# ----------------------------------------------------------------------------- export
+@dataclass
+class _Exported:
+    """An FMU written for one or more components."""
+
+    source: str
+    components: list[str] = field(default_factory=list)
+
+
+def _solver(spec: BlockSpec, step: float):
+    from fmus.wrapper_config import SolverSettings
+    if spec.solver == "rk4":
+        return SolverSettings(method="rk4", rk4_substep=step / spec.substeps)
+    return SolverSettings(method="dopri5", rtol=spec.rtol, atol=spec.atol)
+
+
+def _block_key(spec: BlockSpec, step: float, stop: float) -> str:
+    blk = spec.block
+    text = json.dumps([blk.describe(), str(blk.ode), str(blk.output), str(blk.update),
+                       spec.solver, spec.substeps, step, stop], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _unit_element(parent: etree._Element, unit: str) -> None:
+    try:
+        exps, factor = unit_lib.base_exponents(unit)
+    except (ValueError, unit_lib.UnitError):
+        exps, factor = {}, 1.0
+    el = etree.SubElement(parent, _q("ssc", "Unit"), name=unit)
+    etree.SubElement(el, _q("ssc", "BaseUnit"),
+                     {**{k: str(v) for k, v in exps.items()},
+                      **({"factor": _num(factor)} if factor != 1.0 else {})})
+
+
+def _annotation(parent: etree._Element, kind: str, tag: str, attrs: dict | None = None,
+                text: str | None = None) -> None:
+    annotations = etree.SubElement(parent, _q("ssd", "Annotations"))
+    ann = etree.SubElement(annotations, _q("ssc", "Annotation"), type=f"org.smcosim.{kind}")
+    payload = etree.SubElement(ann, _q("smc", tag), {k: str(v) for k, v in (attrs or {}).items()})
+    if text is not None:
+        payload.text = text
+
+
+def _component_steps(scenario: Scenario) -> dict[str, float]:
+    exp = scenario.experiment
+    steps = {n: c.step or exp.step for n, c in scenario.components.items()}
+    return steps | {n: exp.step for n in scenario.stimuli}
+
+
+def _export_fmus(system: System, scenario: Scenario, folder: pathlib.Path,
+                 work: pathlib.Path) -> dict[str, _Exported]:
+    """Component name -> the FMU file (under ``work/resources``) that implements it."""
+    from fmus.export import export_fmu
+    from fmus.model_description import Experiment
+
+    resources = work / "resources"
+    resources.mkdir(parents=True, exist_ok=True)
+    steps = _component_steps(scenario)
+    stop = scenario.experiment.stop
+    by_key: dict[str, _Exported] = {}
+    out: dict[str, _Exported] = {}
+    for name, spec in system.components.items():
+        if isinstance(spec, BlockSpec):
+            key = _block_key(spec, steps[name], stop)
+            if key not in by_key:
+                by_key[key] = _Exported(f"resources/{name}.fmu")
+                export_fmu(spec.block, work / by_key[key].source,
+                           solver=_solver(spec, steps[name]),
+                           experiment=Experiment(stop_time=stop, step_size=steps[name]))
+            exported = by_key[key]
+        else:  # an FMU component: ship its file
+            source = pathlib.Path(scenario.components[name].fmu)
+            source = source if source.is_absolute() else folder / source
+            exported = _Exported(f"resources/{name}.fmu")
+            shutil.copyfile(source, work / exported.source)
+        exported.components.append(name)
+        out[name] = exported
+    return out
+
+
+def ssd_document(scenario: Scenario, system: System, sources: dict[str, str]) -> bytes:
+    """The SystemStructure.ssd (SSP 1.0) of a built system; ``sources`` maps each component
+    to its FMU member name."""
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={**NS, "smc": SMC_NS},
+                         version="1.0", name=scenario.name)
+    sys_el = etree.SubElement(root, _q("ssd", "System"), name=scenario.name)
+    elements = etree.SubElement(sys_el, _q("ssd", "Elements"))
+    steps = _component_steps(scenario)
+    connected = {(c.target, c.target_port) for c in system.connections}
+    used_units: list[str] = []
+    for name, spec in system.components.items():
+        comp_el = etree.SubElement(elements, _q("ssd", "Component"), name=name, type=FMU_TYPE,
+                                   source=sources[name])
+        connectors = etree.SubElement(comp_el, _q("ssd", "Connectors"))
+        ports = [("output", p) for p in spec.outputs] + \
+                [("input", p) for p in spec.inputs if (name, p.name) in connected]
+        for kind, port in ports:
+            con = etree.SubElement(connectors, _q("ssd", "Connector"), name=port.name,
+                                   kind=kind)
+            etree.SubElement(con, _q("ssc", "Real"), **({"unit": port.unit} if port.unit
+                                                        else {}))
+            if port.unit and port.unit not in used_units:
+                used_units.append(port.unit)
+        if not ports:
+            comp_el.remove(connectors)
+        bound = scenario.components[name].parameters if name in scenario.components else {}
+        if bound:
+            _parameter_binding(comp_el, name, bound, spec)
+        origin = {"step": _num(steps[name])}
+        if isinstance(spec, BlockSpec):
+            origin |= {"block": spec.block.name, "level": spec.block.level,
+                       "solver": spec.solver, "substeps": spec.substeps,
+                       "stimulus": str(name in scenario.stimuli).lower()}
+        _annotation(comp_el, "component", "Component", origin)
+    conns = etree.SubElement(sys_el, _q("ssd", "Connections"))
+    for c in system.connections:
+        el = etree.SubElement(conns, _q("ssd", "Connection"), startElement=c.source,
+                              startConnector=c.source_port, endElement=c.target,
+                              endConnector=c.target_port)
+        if c.scale != 1.0 or c.offset != 0.0:
+            etree.SubElement(el, _q("ssc", "LinearTransformation"), factor=_num(c.scale),
+                             offset=_num(c.offset))
+        timing = {"delay": _num(c.delay),
+                  "extrapolation": "hold" if c.hold == "zoh" else "linear"}
+        if c.initial is not None:
+            timing["initial"] = _num(c.initial)
+        _annotation(el, "connection", "Timing", timing)
+    if not len(conns):
+        sys_el.remove(conns)
+    if used_units:
+        units_el = etree.SubElement(root, _q("ssd", "Units"))
+        for unit in used_units:
+            _unit_element(units_el, unit)
+    exp = scenario.experiment
+    etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_num(exp.start),
+                     stopTime=_num(exp.stop))
+    data = scenario.model_dump(by_alias=True, exclude_none=True, exclude_defaults=True)
+    rest = {k: data[k] for k in SCENARIO_REST if data.get(k)}
+    # the FMUs are co-simulated: compiled/fused modes apply to symbolic blocks only
+    rest["experiment"] = {k: v for k, v in data.get("experiment", {}).items()
+                          if k not in ("stop", "mode")}
+    _annotation(root, "scenario", "Scenario", {"format": "json"}, json.dumps(rest))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _parameter_binding(comp_el: etree._Element, name: str, values: dict[str, float],
+                       spec) -> None:
+    units = {}
+    if isinstance(spec, BlockSpec):
+        units = {v.name: v.unit for v in spec.block.parameters + spec.block.states
+                 + spec.block.discrete_states + spec.block.inputs}
+    bindings = etree.SubElement(comp_el, _q("ssd", "ParameterBindings"))
+    binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
+    pvalues = etree.SubElement(binding, _q("ssd", "ParameterValues"))
+    pset = etree.SubElement(pvalues, _q("ssv", "ParameterSet"), version="1.0", name=name)
+    params = etree.SubElement(pset, _q("ssv", "Parameters"))
+    for pname, value in values.items():
+        p = etree.SubElement(params, _q("ssv", "Parameter"), name=pname)
+        etree.SubElement(p, _q("ssv", "Real"), value=_num(value),
+                         **({"unit": units[pname]} if units.get(pname) else {}))
+
+
+def export_ssp(scenario: Scenario, folder: pathlib.Path, path: str | os.PathLike,
+               sources: SourceMap | None = None, case: str | None = None) -> pathlib.Path:
+    """Write the scenario (or one ``case`` "row / column" of its matrix) as an SSP archive."""
+    scenario = _select_case(scenario, case)
+    system = build_system(scenario, sources or SourceMap(), folder)
+    path = pathlib.Path(path)
+    work = pathlib.Path(tempfile.mkdtemp(prefix="smcosim-ssp-"))
+    try:
+        exported = _export_fmus(system, scenario, folder, work)
+        ssd = ssd_document(scenario, system, {n: e.source for n, e in exported.items()})
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.part")
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, ssd)
+            for member in sorted({e.source for e in exported.values()}):
+                zf.write(work / member, member)
+        os.replace(tmp, path)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return path
+
+
+def _select_case(scenario: Scenario, case: str | None) -> Scenario:
+    if case is None:
+        return scenario.model_copy(update={"matrix": None})
+    found = {" / ".join(p for p in (r, c) if p): s for r, c, s in cases(scenario)}
+    if case not in found:
+        raise InputError(f"scenario {scenario.name}: no case '{case}'; cases are "
+                         f"{sorted(found)}")
+    return found[case].model_copy(update={"matrix": None})
+
+
+# ----------------------------------------------------------------------------- archives
+def open_archive(path: str | os.PathLike, max_members: int = MAX_MEMBERS,
+                 max_bytes: int = MAX_BYTES) -> zipfile.ZipFile:
+    """Open an SSP (zip) after checking member names and sizes; InputError otherwise."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: SSP file not found")
+    if not zipfile.is_zipfile(path):
+        raise InputError(f"{path}: not an SSP archive (a zip file with {SSD_NAME} at its top)")
+    zf = zipfile.ZipFile(path)
+    infos = zf.infolist()
+    if len(infos) > max_members:
+        zf.close()
+        raise InputError(f"{path}: {len(infos)} members, more than the limit of {max_members}")
+    total = 0
+    for info in infos:
+        name = info.filename
+        if name.startswith("/") or "\\" in name or re.match(r"^[A-Za-z]:", name) \
+                or ".." in name.split("/"):
+            zf.close()
+            raise InputError(f"{path}: unsafe member name '{name}' (absolute or with '..'); "
+                             f"refusing to read the archive")
+        total += info.file_size
+    if total > max_bytes:
+        zf.close()
+        raise InputError(f"{path}: {total} bytes uncompressed, more than the limit of "
+                         f"{max_bytes} bytes")
+    if SSD_NAME not in zf.namelist():
+        zf.close()
+        raise InputError(f"{path}: no {SSD_NAME} at the top of the archive")
+    return zf
+
+
+def _parse_xml(data: bytes, what: str) -> etree._Element:
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
+                             load_dtd=False)
+    try:
+        return etree.fromstring(data, parser)
+    except etree.XMLSyntaxError as exc:
+        raise InputError(f"{what}: invalid XML: {exc}") from None
+
+
+def _member(zf: zipfile.ZipFile, name: str, what: str) -> bytes:
+    name = name.removeprefix("./")
+    try:
+        return zf.read(name)
+    except KeyError:
+        raise InputError(f"{what}: the archive has no member '{name}'") from None
+
+
+def _extract(zf: zipfile.ZipFile, member: str, target: pathlib.Path, what: str) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.part")
+    try:
+        with zf.open(member.removeprefix("./")) as src, open(tmp, "wb") as dst:
+            shutil.copyfileobj(src, dst)
+    except KeyError:
+        raise InputError(f"{what}: the archive has no member '{member}'") from None
+    os.replace(tmp, target)
+
+
+# ----------------------------------------------------------------------------- import
+@dataclass
+class SspComponent:
+    """A component of an SSD: name, FMU member, bound parameter values, step, connectors."""
+
+    name: str
+    source: str
+    parameters: dict[str, float] = field(default_factory=dict)
+    step: float | None = None
+    connectors: dict[str, str | None] = field(default_factory=dict)
+
+
+@dataclass
+class SspConnection:
+    """A connection (element, connector) -> (element, connector) with its linear
+    transformation and our timing annotation (if any)."""
+
+    start: tuple[str, str]
+    end: tuple[str, str]
+    scale: float = 1.0
+    offset: float = 0.0
+    delay: float = 0.0
+    extrapolation: str = "hold"
+
+
+@dataclass
+class SspSystem:
+    """What :func:`read_ssp` found in an SSD."""
+
+    name: str
+    components: dict[str, SspComponent]
+    connections: list[SspConnection]
+    start: float = 0.0
+    stop: float | None = None
+    scenario: dict = field(default_factory=dict)
+
+
+def _annotation_payload(el: etree._Element, kind: str) -> etree._Element | None:
+    for ann in el.findall("ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") == f"org.smcosim.{kind}" and len(ann):
+            return ann[0]
+    return None
+
+
+def _float_attr(el: etree._Element, name: str, what: str, default: float | None = None
+                ) -> float | None:
+    text = el.get(name)
+    if text is None:
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{what}: attribute {name}='{text}' is not a number") from None
+
+
+def _parameter_values(pset: etree._Element, what: str) -> dict[str, float]:
+    out = {}
+    for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        typed = next(iter(p), None)
+        kind = etree.QName(typed).localname if typed is not None else "?"
+        if kind not in ("Real", "Integer", "Boolean"):
+            raise InputError(f"{what}: parameter '{name}' is of type {kind}; only Real, "
+                             f"Integer and Boolean parameters can be imported")
+        value = typed.get("value")
+        try:
+            out[name] = float(value) if kind != "Boolean" else \
+                float(value.strip().lower() in ("true", "1"))
+        except (AttributeError, ValueError):
+            raise InputError(f"{what}: parameter '{name}' has the value {value!r}, not a "
+                             f"number") from None
+    return out
+
+
+def _mapping(zf: zipfile.ZipFile, binding: etree._Element, what: str
+             ) -> dict[str, tuple[str, float, float]]:
+    """ssm:MappingEntry source -> (target, factor, offset)."""
+    out = {}
+    for m in binding.findall("ssd:ParameterMapping", NS):
+        src = m.get("source")
+        root = _parse_xml(_member(zf, src, what), f"{what}: {src}") if src else \
+            m.find("ssm:ParameterMapping", NS)
+        for entry in (root if root is not None else []):
+            if etree.QName(entry).localname != "MappingEntry":
+                continue
+            lt = entry.find("ssc:LinearTransformation", NS)
+            factor = _float_attr(lt, "factor", what, 1.0) if lt is not None else 1.0
+            offset = _float_attr(lt, "offset", what, 0.0) if lt is not None else 0.0
+            out[entry.get("source")] = (entry.get("target"), factor, offset)
+    return out
+
+
+def _bindings(zf: zipfile.ZipFile, el: etree._Element, what: str) -> dict[str, float]:
+    """All values bound on an element (inline sets, .ssv files, mappings, prefixes)."""
+    values: dict[str, float] = {}
+    for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        sets = []
+        if binding.get("source"):
+            sets.append(_parse_xml(_member(zf, binding.get("source"), what),
+                                   f"{what}: {binding.get('source')}"))
+        sets += binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+        mapping = _mapping(zf, binding, what)
+        prefix = binding.get("prefix") or ""
+        for pset in sets:
+            for name, value in _parameter_values(pset, what).items():
+                if name in mapping:
+                    name, factor, offset = mapping[name]
+                    value = factor * value + offset
+                values[name.removeprefix(prefix)] = value
+    return values
+
+
+def read_ssp(zf: zipfile.ZipFile, what: str = "SSP") -> SspSystem:
+    """Parse the SSD of an opened archive (see :func:`open_archive`)."""
+    root = _parse_xml(zf.read(SSD_NAME), f"{what}: {SSD_NAME}")
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise InputError(f"{what}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription "
+                         f"(root element {root.tag})")
+    sys_el = root.find("ssd:System", NS)
+    if sys_el is None:
+        raise InputError(f"{what}: {SSD_NAME} has no ssd:System")
+    if sys_el.find("ssd:Elements/ssd:System", NS) is not None:
+        raise InputError(f"{what}: nested systems are not supported; flatten the system so "
+                         f"that every element is an FMU component")
+    if sys_el.find("ssd:Connectors/ssd:Connector", NS) is not None:
+        raise InputError(f"{what}: system-level connectors are not supported; a scenario has "
+                         f"no outer ports")
+    components: dict[str, SspComponent] = {}
+    for c in sys_el.findall("ssd:Elements/ssd:Component", NS):
+        name = c.get("name")
+        where = f"{what}: component '{name}'"
+        if (c.get("type") or FMU_TYPE) != FMU_TYPE:
+            raise InputError(f"{where}: type '{c.get('type')}' is not supported; only FMU "
+                             f"components ({FMU_TYPE})")
+        if not c.get("source"):
+            raise InputError(f"{where}: no 'source' (the FMU file in the archive)")
+        origin = _annotation_payload(c, "component")
+        step = _float_attr(origin, "step", where) if origin is not None else None
+        connectors = {k.get("name"): (k.find("ssc:Real", NS).get("unit")
+                                      if k.find("ssc:Real", NS) is not None else None)
+                      for k in c.findall("ssd:Connectors/ssd:Connector", NS)}
+        components[name] = SspComponent(name, c.get("source"), _bindings(zf, c, where), step,
+                                        connectors)
+    for name, value in _bindings(zf, sys_el, f"{what}: system").items():
+        comp, dot, var = name.partition(".")
+        if not dot or comp not in components:
+            raise InputError(f"{what}: system parameter '{name}' names no component; expected "
+                             f"'component.variable' with a component of {sorted(components)}")
+        components[comp].parameters[var] = value
+    connections = []
+    for c in sys_el.findall("ssd:Connections/ssd:Connection", NS):
+        where = f"{what}: connection {c.get('startElement')}.{c.get('startConnector')} -> " \
+                f"{c.get('endElement')}.{c.get('endConnector')}"
+        if not c.get("startElement") or not c.get("endElement"):
+            raise InputError(f"{where}: connections to system-level connectors are not "
+                             f"supported")
+        for element in (c.get("startElement"), c.get("endElement")):
+            if element not in components:
+                raise InputError(f"{where}: no component named '{element}'")
+        con = SspConnection((c.get("startElement"), c.get("startConnector")),
+                            (c.get("endElement"), c.get("endConnector")))
+        lt = c.find("ssc:LinearTransformation", NS)
+        lt = lt if lt is not None else c.find("ssd:LinearTransformation", NS)  # FMPy's reading
+        if lt is not None:
+            con.scale = _float_attr(lt, "factor", where, 1.0)
+            con.offset = _float_attr(lt, "offset", where, 0.0)
+        timing = _annotation_payload(c, "connection")
+        if timing is not None:
+            con.delay = _float_attr(timing, "delay", where, 0.0)
+            con.extrapolation = timing.get("extrapolation", "hold")
+        connections.append(con)
+    exp = root.find("ssd:DefaultExperiment", NS)
+    start = _float_attr(exp, "startTime", what, 0.0) if exp is not None else 0.0
+    stop = _float_attr(exp, "stopTime", what) if exp is not None else None
+    payload = _annotation_payload(root, "scenario")
+    rest = {}
+    if payload is not None and payload.text:
+        try:
+            rest = json.loads(payload.text)
+        except ValueError:
+            raise InputError(f"{what}: the org.smcosim.scenario annotation is not JSON") \
+                from None
+    return SspSystem(root.get("name") or sys_el.get("name") or "imported", components,
+                     connections, start, stop, rest)
+
+
+def _identifier(text: str) -> str:
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text).strip("_") or "imported"
+    return name if not name[0].isdigit() else f"s_{name}"
+
+
+def scenario_data(ssp: SspSystem, fmu_paths: dict[str, str]) -> dict:
+    """The scenario (as YAML-ready data) of an SSD whose FMUs are at ``fmu_paths``."""
+    rest = dict(ssp.scenario)
+    experiment = dict(rest.pop("experiment", {}))
+    if ssp.stop is None:
+        raise InputError(f"SSP system '{ssp.name}': no DefaultExperiment stopTime; the "
+                         f"scenario needs a stop time")
+    experiment["stop"] = ssp.stop
+    if ssp.start:
+        experiment["start"] = ssp.start
+    components = {}
+    for name, comp in ssp.components.items():
+        entry: dict[str, Any] = {"fmu": fmu_paths[name]}
+        if comp.parameters:
+            entry["parameters"] = comp.parameters
+        if comp.step is not None:
+            entry["step"] = comp.step
+        components[_identifier(name)] = entry
+    connections = []
+    for c in ssp.connections:
+        con: dict[str, Any] = {"from": f"{_identifier(c.start[0])}.{c.start[1]}",
+                               "to": f"{_identifier(c.end[0])}.{c.end[1]}"}
+        if c.scale != 1.0:
+            con["scale"] = c.scale
+        if c.offset != 0.0:
+            con["offset"] = c.offset
+        if c.delay:
+            con["delay"] = c.delay
+        if c.extrapolation != "hold":
+            con["extrapolation"] = c.extrapolation
+        connections.append(con)
+    return {"name": _identifier(ssp.name), **{k: rest[k] for k in ("description", "thesis")
+                                             if k in rest},
+            "components": components, "connections": connections, "experiment": experiment,
+            **{k: v for k, v in rest.items() if k not in ("description", "thesis")}}
+
+
+def import_ssp(path: str | os.PathLike, scenario_path: str | os.PathLike,
+               max_bytes: int = MAX_BYTES) -> pathlib.Path:
+    """Read an SSP and write ``scenario_path`` (YAML) with its FMUs extracted into
+    ``<scenario stem>_fmus/`` beside it; returns the scenario path."""
+    path, scenario_path = pathlib.Path(path), pathlib.Path(scenario_path)
+    what = str(path)
+    with open_archive(path, max_bytes=max_bytes) as zf:
+        ssp = read_ssp(zf, what)
+        fmu_dir = scenario_path.parent / f"{scenario_path.stem}_fmus"
+        fmu_paths, done = {}, {}
+        for name, comp in ssp.components.items():
+            member = comp.source.removeprefix("./")
+            if member not in done:
+                target = fmu_dir / f"{_identifier(pathlib.PurePosixPath(member).stem)}.fmu"
+                _extract(zf, member, target, f"{what}: component '{name}'")
+                done[member] = target
+            fmu_paths[name] = os.path.relpath(done[member], scenario_path.parent)
+    data = scenario_data(ssp, fmu_paths)
+    try:
+        Scenario.model_validate(data)
+    except ValueError as exc:
+        raise InputError(f"{what}: the imported system is not a valid scenario: {exc}") \
+            from None
+    tmp = scenario_path.with_name(f".{scenario_path.name}.part")
+    tmp.write_text(f"# imported from {path.name} by smcosim import-ssp\n"
+                   + yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
+    os.replace(tmp, scenario_path)
+    return scenario_path
+
+
+__all__ = ["export_ssp", "import_ssp", "read_ssp", "open_archive", "ssd_document",
+           "scenario_data", "SspSystem", "SspComponent", "SspConnection"]
