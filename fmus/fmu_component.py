@@ -188,10 +188,12 @@ class FmuComponent(Component):
         self.fmu = self._load()
         self._get = self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal
         self._set = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
-        self._states: list[Any] = []
+        self._states: set[int] = set()  # live FMU state snapshots, freed by free_state
+        self._handles: dict[int, Any] = {}
         self.nx = md.numberOfContinuousStates if not self.cs else 0
         self.x = np.zeros(self.nx)
         self.dx = np.zeros(self.nx)
+        self.pure_outputs = not self.cs  # a CS FMU may commit a sample on the first read
         if self.cs:
             self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
         else:
@@ -281,12 +283,11 @@ class FmuComponent(Component):
             self.fmu.completedIntegratorStep()
 
     def get_state(self) -> Any:
-        """A snapshot, valid until the next call (older CS snapshots are freed)."""
         if not self.cs:
             return self.x.copy()
-        self._free_states()
         state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
-        self._states.append(state)
+        self._states.add(id(state))
+        self._handles[id(state)] = state
         return state
 
     def set_state(self, state: Any) -> None:
@@ -298,17 +299,20 @@ class FmuComponent(Component):
         else:
             self.fmu.setFMUstate(state)
 
-    def _free_states(self) -> None:
-        for state in self._states:
-            if self.fmi3:
-                self.fmu.freeFMUState(state)
-            else:
-                self.fmu.freeFMUstate(state)
-        self._states.clear()
+    def free_state(self, state: Any) -> None:
+        if not self.cs or id(state) not in self._states:
+            return
+        self._states.discard(id(state))
+        del self._handles[id(state)]
+        if self.fmi3:
+            self.fmu.freeFMUState(state)
+        else:
+            self.fmu.freeFMUstate(state)
 
     def terminate(self) -> None:
         try:
-            self._free_states()
+            for state in list(self._handles.values()):
+                self.free_state(state)
             self.fmu.terminate()
             self.fmu.freeInstance()
         finally:

@@ -55,6 +55,10 @@ class Component(abc.ABC):
 
     #: True when :meth:`get_state`/:meth:`set_state` can roll the component back
     can_rollback: bool = True
+    #: True when :meth:`outputs` has no side effects (False: e.g. an FMU that commits a
+    #: sampled update on the first read at an instant; the master then rolls it back
+    #: before evaluating it again at the same instant)
+    pure_outputs: bool = True
 
     def __init__(self, spec: "ComponentSpec", time_base: TimeBase, step_ticks: int):
         self.spec, self.time_base, self.step_ticks = spec, time_base, step_ticks
@@ -84,6 +88,9 @@ class Component(abc.ABC):
     @abc.abstractmethod
     def set_state(self, state: Any) -> None:
         """Restore a snapshot taken by :meth:`get_state`."""
+
+    def free_state(self, state: Any) -> None:
+        """Release a snapshot that is no longer needed."""
 
     def terminate(self) -> None:
         """Release resources (FMU instances, temporary folders)."""
@@ -119,13 +126,17 @@ class ComponentSpec(abc.ABC):
             f"{[p.name for p in self.inputs]}, outputs: {[p.name for p in self.outputs]}")
 
     def connector(self, name: str) -> ConnectorInfo | None:
-        """The connector ``name``: declared, or inferred from ports named ``name.role``."""
+        """The connector ``name``: declared, or inferred from ports named ``name.role`` (of a
+        known kind when the roles include one, e.g. an FMU's ``flange.w``/``flange.tau``)."""
         for c in self.connectors:
             if c.name == name:
                 return c
         prefix = name + "."
         roles = {p.name[len(prefix):]: p.name for p in self.inputs + self.outputs
                  if p.name.startswith(prefix) and "." not in p.name[len(prefix):]}
+        for kind, members in CONNECTOR_KINDS.items():  # e.g. flange.w/.tau/.phi: rotational
+            if set(members) <= set(roles):
+                return ConnectorInfo(name, kind, {r: roles[r] for r in members})
         return ConnectorInfo(name, None, roles) if roles else None
 
     @property

@@ -206,7 +206,13 @@ class _Exchange:
         """Evaluate outputs unless ``port`` (None: all outputs) is still valid."""
         if not self.dirty[comp] or (port is not None and port not in self.stale[comp]):
             return
-        y = self._call(comp, tick, "outputs", self.comps[comp].outputs, tick)
+        component = self.comps[comp]
+        if not component.pure_outputs and component.can_rollback:
+            if comp in self.snapshots:  # evaluate again from the instant's start
+                component.set_state(self.snapshots[comp])
+            else:
+                self.snapshots[comp] = component.get_state()
+        y = self._call(comp, tick, "outputs", component.outputs, tick)
         bad = np.flatnonzero(~np.isfinite(y))
         if bad.size:
             port = self.specs[comp].outputs[bad[0]].name
@@ -232,6 +238,7 @@ class _Exchange:
         """Set inputs and evaluate outputs of the due components at ``tick``."""
         self.due = {n for n in self.names if self.time[n] == tick}
         self.dirty = {n: True for n in self.due}
+        self.snapshots: dict[str, object] = {}
         self.stale = {n: set(self.specs[n].output_index) for n in self.due}
         for group, loop in self.port_groups:
             members = [node for node in group if node[1] in self.due]
@@ -248,6 +255,8 @@ class _Exchange:
         for n in self.due:
             self._evaluate(n, tick)
             self.history[n].append(tick, self.y[n], self.comps[n].u)
+        for n, snapshot in self.snapshots.items():
+            self.comps[n].free_state(snapshot)
 
     def _solve_loop(self, members: list[tuple[str, str, str]], tick: int) -> None:
         tears = [(c, p) for kind, c, p in members if kind == "in"]
@@ -270,6 +279,8 @@ class _Exchange:
                                      self.loop_tolerance, self.loop_max_iterations, label,
                                      self.plan.time_base.seconds(tick))
         trial(solution)
+        for c in comps:
+            self.comps[c].free_state(saved[c])
 
     # ------------------------------------------------------------------ stepping
     def step(self, tick: int) -> None:
@@ -290,15 +301,25 @@ class _Exchange:
                         continue
                     conn = feed[0]
                     if stepped[conn.source] is None:
-                        src = self.comps[conn.source]
-                        stepped[conn.source] = np.asarray(self._call(
-                            conn.source, end, "outputs", src.outputs, end), dtype=float)
+                        stepped[conn.source] = self._peek(conn.source, end)
                     o = self.specs[conn.source].output_index[conn.source_port]
                     comp.u[self.specs[n].input_index[port]] = conn.convert(
                         stepped[conn.source][o])
             self._call(n, tick, "do_step", comp.do_step, tick)
             self.time[n] = end
             stepped[n] = None
+
+    def _peek(self, comp: str, tick: int) -> np.ndarray:
+        """Outputs at ``tick`` without side effects (rolled back when impure)."""
+        component = self.comps[comp]
+        snapshot = None
+        if not component.pure_outputs and component.can_rollback:
+            snapshot = component.get_state()
+        y = np.asarray(self._call(comp, tick, "outputs", component.outputs, tick), dtype=float)
+        if snapshot is not None:
+            component.set_state(snapshot)
+            component.free_state(snapshot)
+        return y
 
     # ------------------------------------------------------------------ recording
     def sample(self, signals: Sequence[tuple[str, str, int]], tick: int) -> list[float]:
