@@ -11,6 +11,12 @@ Ports, shared by all levels:
   drive;
 * ``slip_R``, ``slip_L`` (inputs, 1): slip i of each track, used only by ``slip_kinematic``
   (3.10)-(3.11) (unconnected they keep their start value 0, acting as parameters);
+* ``terrain.mu_t`` (input, 1, > 0): coefficient of lateral resistance mu_t of the ground
+  (Table 3.2; start 0.9, rubber on concrete). An input rather than a parameter so that the
+  terrain can change during a run (e.g. a step stimulus, concrete -> grass); it sets the
+  turning resistance (3.20), (3.27) and the centrifugal shift (3.25) on every level (the
+  kinematic levels' required thrust, the skid_dynamic resistances). The rolling resistance
+  f0, fs (3.18) depends on the track construction, not on the ground, and stays a parameter;
 * ``x``, ``y`` (m), ``theta`` (rad): pose of the centre of mass in the world frame (3.1);
 * ``V`` (m/s), ``yaw_rate`` (rad/s): forward speed and yaw rate;
 * ``track_R.f``, ``track_L.f`` (outputs, N): thrust each track delivers to the vehicle. For the
@@ -74,7 +80,6 @@ VEHICLE = {
     "Iz": ("kg.m2", 4.45, "yaw inertia m (L^2 + W^2)/12 of the 0.915 x 0.435 m box"),
     "l": ("m", 0.7, "track contact length (not in the thesis)"),
     "h": ("m", 0.2, "height of the centre of mass (not in the thesis)"),
-    "mu_t": ("1", 0.9, "coefficient of lateral resistance, rubber on concrete (Table 3.2)"),
     "f0": ("1", 0.03, "rolling resistance coefficient, rubber-padded tracks (3.18)"),
     "fs": ("s/m", 0.00015, "speed coefficient of rolling resistance (3.18)"),
     "g": ("m/s2", 9.81, "gravitational acceleration"),
@@ -88,7 +93,8 @@ VEHICLE = {
 #: Track-ground traction of ``skid_dynamic`` (Wong's shear-displacement relation).
 TRACTION = {
     "mu_a": ("1", 0.9, "traction coefficient: maximum thrust / normal load of a track "
-                       "(not in the thesis; taken equal to mu_t, rubber on concrete)"),
+                       "(not in the thesis; taken equal to mu_t of rubber on concrete; it "
+                       "does not follow the terrain.mu_t input)"),
     "K": ("m", 0.01, "shear deformation modulus of Wong's relation (not in the thesis; gives "
                      "about +8 % outer and -7 % inner track slip at R = 3 m, V = 0.8 m/s "
                      "on concrete)"),
@@ -97,9 +103,17 @@ TRACTION = {
 }
 
 
+#: Ground properties that are inputs of the block (``terrain.<name>``), with their start values.
+TERRAIN = {
+    "mu_t": ("1", 0.9, "coefficient of lateral resistance mu_t of the ground, > 0; start: "
+                       "rubber on concrete 0.9 (Table 3.2: rubber on grass 0.67-1.14)"),
+}
+
+
 def defaults() -> dict[str, float]:
-    """Default values of every vehicle parameter (all levels) by name."""
-    return {k: v for k, (_, v, _) in (VEHICLE | TRACTION).items()}
+    """Default values by name of every vehicle parameter (all levels) and of the terrain
+    inputs' start values (``mu_t``), as the resistance functions below take them."""
+    return {k: v for k, (_, v, _) in (VEHICLE | TRACTION | TERRAIN).items()}
 
 
 def _params(p: Mapping[str, Num] | None) -> Mapping[str, Num]:
@@ -217,13 +231,19 @@ def _declare(b: BlockBuilder, table: dict) -> dict[str, ca.SX]:
 
 
 def _inputs(b: BlockBuilder) -> dict[str, ca.SX]:
-    """Input ports shared by all levels."""
+    """Input ports shared by all levels (the terrain inputs by their parameter-style name)."""
     return {
         "v_R": b.input("track_R.v", "m/s", 0.0, "right track speed r * omega_R"),
         "v_L": b.input("track_L.v", "m/s", 0.0, "left track speed r * omega_L"),
         "i_R": b.input("slip_R", "1", 0.0, "slip of the right track (slip_kinematic, (3.10))"),
         "i_L": b.input("slip_L", "1", 0.0, "slip of the left track (slip_kinematic, (3.10))"),
-    }
+    } | {name: b.input(f"terrain.{name}", unit, value, desc, min=0.0)
+         for name, (unit, value, desc) in TERRAIN.items()}
+
+
+def _terrain(u: dict[str, ca.SX]) -> dict[str, ca.SX]:
+    """The terrain inputs under the names the resistance functions read them by."""
+    return {name: u[name] for name in TERRAIN}
 
 
 def _pose_states(b: BlockBuilder) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -255,7 +275,8 @@ def _outputs(b: BlockBuilder, p: dict[str, ca.SX], pose: tuple[ca.SX, ca.SX, ca.
 def _kinematic_block(level: str, description: str, slip: bool) -> Block:
     """Kinematic vehicle from the ground speeds of the tracks; thrust is the quasi-steady one."""
     b = BlockBuilder("tracked_vehicle", level, description)
-    p, u = _declare(b, VEHICLE), _inputs(b)
+    u = _inputs(b)
+    p = _declare(b, VEHICLE) | _terrain(u)
     pose = _pose_states(b)
     ground_R = u["v_R"] * (1 - u["i_R"]) if slip else u["v_R"]
     ground_L = u["v_L"] * (1 - u["i_L"]) if slip else u["v_L"]
@@ -285,7 +306,8 @@ def skid_dynamic() -> Block:
     b = BlockBuilder("tracked_vehicle", "skid_dynamic",
                      "skid-steering dynamics (3.12)-(3.13), resistances (3.18)-(3.40), "
                      "thrust from Wong's shear-displacement relation")
-    p, u = _declare(b, VEHICLE | TRACTION), _inputs(b)
+    u = _inputs(b)
+    p = _declare(b, VEHICLE | TRACTION) | _terrain(u)
     pose = _pose_states(b)
     V = b.state("speed", "m/s", 0.0, "forward speed of the centre of mass")
     yaw_rate = b.state("omega_z", "rad/s", 0.0, "yaw rate, left positive")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -26,12 +27,13 @@ def thrust_low_speed(V: float) -> tuple[float, float]:
     return f_r * W / 2 + MU * W * L / (4 * B), f_r * W / 2 - MU * W * L / (4 * B)
 
 
-def thrust_at_speed(V: float, rho: float) -> tuple[float, float]:
-    """(3.39)-(3.40): outer and inner thrust at speed on the turning radius rho' > 0."""
+def thrust_at_speed(V: float, rho: float, mu_t: float = MU) -> tuple[float, float]:
+    """(3.39)-(3.40): outer and inner thrust at speed on the turning radius rho' > 0, on a
+    ground of lateral resistance mu_t."""
     f_r = P["f0"] + P["fs"] * V
     a_y = V**2 / rho
-    s_o = L * a_y / (2 * MU * G)  # (3.25)
-    turn = MU * W * L / (4 * B) * (1 - (a_y / (G * MU))**2)
+    s_o = L * a_y / (2 * mu_t * G)  # (3.25)
+    turn = mu_t * W * L / (4 * B) * (1 - (a_y / (G * mu_t))**2)
     drag = W * a_y * s_o / (2 * G * rho)
     outer = (W / 2 + H * W * a_y / (B * G)) * f_r + drag + turn
     inner = (W / 2 - H * W * a_y / (B * G)) * f_r + drag - turn
@@ -54,7 +56,8 @@ def run(level: str, stop: float, step: float, v_R: float, v_L: float, **kw):
 # ------------------------------------------------------------------ kinematic levels
 def test_levels_share_the_contract_ports():
     blk = registry.create("tracked_vehicle", "skid_dynamic")
-    assert blk.names("inputs") == ["track_R.v", "track_L.v", "slip_R", "slip_L"]
+    assert blk.names("inputs") == ["track_R.v", "track_L.v", "slip_R", "slip_L", "terrain.mu_t"]
+    assert "mu_t" not in blk.names("parameters")  # the terrain is an input (it may change)
     assert blk.names("outputs") == ["x", "y", "theta", "V", "yaw_rate", "track_R.f",
                                     "track_L.f", "turning_radius"]
     for c in ("track_R", "track_L"):
@@ -259,6 +262,65 @@ def test_standstill_is_an_equilibrium_without_singularity():
     for name in ("x", "y", "V", "yaw_rate", "track_R.f", "track_L.f"):
         assert np.all(res[name] == 0.0), name
     assert np.all(np.isfinite(res["turning_radius"]))
+
+
+# ------------------------------------------------------------------ terrain input
+GRASS = 1.14  # rubber on grass, upper end of Table 3.2 (concrete: 0.9)
+SOFT_GRASS = 0.67  # its lower end
+
+
+def concrete_then(mu_t: float, t_change: float):
+    """terrain.mu_t as a function of time: concrete (0.9) before ``t_change`` s, then mu_t."""
+    return lambda t: ca.if_else(t < t_change, MU, mu_t)
+
+
+@pytest.mark.parametrize("level", ["kinematic", "slip_kinematic"])
+def test_terrain_step_changes_the_required_thrust_by_3_21(level):
+    """A slow turn (a_y = 0.06 m/s2) on concrete, then grass from t = 2 s: the quasi-steady
+    thrust jumps by (mu_grass - mu_concrete) W l / (4 B) on each track, outer up, inner down;
+    the kinematic path does not notice."""
+    v_R, v_L = 0.3, 0.2  # both tracks well outside the rolling-resistance smoothing band
+    V, rho = (v_R + v_L) / 2, B * (v_R + v_L) / (2 * (v_R - v_L))  # (3.6)
+    res = run(level, 4.0, 0.5, v_R, v_L, inputs={"terrain.mu_t": concrete_then(GRASS, 2.0)})
+    before = (res["track_R.f"][0], res["track_L.f"][0])
+    after = (res["track_R.f"][-1], res["track_L.f"][-1])
+    assert before == pytest.approx(thrust_at_speed(V, rho, MU), rel=1e-9)
+    assert after == pytest.approx(thrust_at_speed(V, rho, GRASS), rel=1e-9)
+    jump = (GRASS - MU) * W * L / (4 * B)  # (3.21) on grass minus (3.21) on concrete: 49 N
+    assert after[0] - before[0] == pytest.approx(jump, rel=1e-3)
+    assert after[1] - before[1] == pytest.approx(-jump, rel=1e-3)
+    assert np.array_equal(res["x"], run(level, 4.0, 0.5, v_R, v_L)["x"])
+
+
+def test_soft_grass_lets_skid_dynamic_turn_tighter_with_less_thrust():
+    """Same track speeds on concrete, then on grass of the lowest lateral resistance (0.67,
+    Table 3.2): less turning resistance, so less skid and slip and a tighter turn, and the new
+    steady state is again (3.39)-(3.40), now with mu_t = 0.67."""
+    res = run("skid_dynamic", 30.0, 0.05, 1.0, 0.6,
+              inputs={"terrain.mu_t": concrete_then(SOFT_GRASS, 15.0)})
+    on_concrete, on_grass = np.searchsorted(res.time, 15.0) - 1, -1
+    for k, mu_t in ((on_concrete, MU), (on_grass, SOFT_GRASS)):
+        V, rho = res["V"][k], res["turning_radius"][k]
+        assert (res["track_R.f"][k], res["track_L.f"][k]) == pytest.approx(
+            thrust_at_speed(V, rho, mu_t), rel=1e-6)
+    assert res["turning_radius"][on_grass] < res["turning_radius"][on_concrete]
+    drop = (MU - SOFT_GRASS) * W * L / (4 * B)  # (3.21): 48 N less on the outer track
+    assert res["track_R.f"][on_concrete] - res["track_R.f"][on_grass] == pytest.approx(
+        drop, rel=0.05)  # the rest is (3.39)'s speed terms at the new radius
+
+
+def test_hard_grass_is_beyond_the_steerability_limit():
+    """Upper end of grass (1.14): the outer track would need f_r W/2 + mu_t W l/(4 B) (3.21),
+    more than its traction limit mu_a W/2, so the vehicle cannot skid-steer any more (Wong's
+    steerability condition l/B < 2 (mu_a - f_r)/mu_t): the yaw rate collapses although the
+    track speeds still command a tight turn."""
+    f_r = P["f0"] + P["fs"] * 0.8
+    assert f_r * W / 2 + GRASS * W * L / (4 * B) > P["mu_a"] * W / 2  # the condition fails
+    res = run("skid_dynamic", 30.0, 0.05, 1.0, 0.6, inputs={"terrain.mu_t": GRASS})
+    commanded = (1.0 - 0.6) / B  # (3.3) without slip
+    assert 0 < res["yaw_rate"][-1] < 0.03 * commanded
+    assert res["track_R.f"][-1] < P["mu_a"] * W / 2 < thrust_low_speed(res["V"][-1])[0] \
+        + (GRASS - MU) * W * L / (4 * B)
 
 
 def test_unknown_parameter_name_is_an_input_error():
