@@ -5,7 +5,8 @@ descriptions, causality/variability/initial, start values, the DefaultExperiment
 categories of the wrapper and the ModelStructure:
 
 * Outputs with their dependencies: at communication points (Co-Simulation) on the inputs they
-  feed through; in Continuous-Time Mode (Model Exchange) also on the continuous states and time;
+  feed through; in Continuous-Time Mode (Model Exchange) also on the continuous states and
+  (FMI 3.0) time;
 * Derivatives (Model Exchange) on states, inputs and time;
 * InitialUnknowns (outputs, and for Model Exchange the derivatives) on what is known in
   Initialization Mode: time, inputs and every variable with initial="exact" (states, discrete
@@ -73,6 +74,8 @@ class _Structure:
         rows: list[list[FmuVariable]] = [[] for _ in range(expr.numel())]
         for group in groups:
             members = self.by_group.get(group, [])
+            if not members:  # e.g. time, which FMI 2.0 descriptions leave out
+                continue
             for i, cols in enumerate(_dependency_rows(expr, self.symbols[group])):
                 rows[i].extend(members[j] for j in cols)
         return [sorted(r, key=lambda v: v.value_reference) for r in rows]
@@ -143,7 +146,12 @@ def _unknowns(block: Block, table: list[FmuVariable], kind: str):
 
 def fmi2(block: Block, table: list[FmuVariable], kind: str, model_identifier: str, guid: str,
          experiment: Experiment, source_files: list[str], generation_tool: str) -> str:
-    """FMI 2.0 modelDescription.xml text."""
+    """FMI 2.0 modelDescription.xml text.
+
+    The independent variable is optional in FMI 2.0 and left out (FMI Library, used by
+    libcosim, reports an error for it); value reference 0 stays reserved for it.
+    """
+    table = [v for v in table if v.group != "time"]
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": f"{block.name}/{block.level}", "guid": guid,
         "description": block.description, "generationTool": generation_tool,
