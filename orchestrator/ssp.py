@@ -77,14 +77,6 @@ def _num(value: float) -> str:
 
 
 # ----------------------------------------------------------------------------- export
-@dataclass
-class _Exported:
-    """An FMU written for one or more components."""
-
-    source: str
-    components: list[str] = field(default_factory=list)
-
-
 def _solver(spec: BlockSpec, step: float):
     from fmus.wrapper_config import SolverSettings
     if spec.solver == "rk4":
@@ -126,8 +118,9 @@ def _component_steps(scenario: Scenario) -> dict[str, float]:
 
 
 def _export_fmus(system: System, scenario: Scenario, folder: pathlib.Path,
-                 work: pathlib.Path) -> dict[str, _Exported]:
-    """Component name -> the FMU file (under ``work/resources``) that implements it."""
+                 work: pathlib.Path) -> dict[str, str]:
+    """Component name -> its FMU's member name (files under ``work/resources``); components
+    with equal equations, values and solver share one file."""
     from fmus.export import export_fmu
     from fmus.model_description import Experiment
 
@@ -135,24 +128,22 @@ def _export_fmus(system: System, scenario: Scenario, folder: pathlib.Path,
     resources.mkdir(parents=True, exist_ok=True)
     steps = _component_steps(scenario)
     stop = scenario.experiment.stop
-    by_key: dict[str, _Exported] = {}
-    out: dict[str, _Exported] = {}
+    by_key: dict[str, str] = {}
+    out: dict[str, str] = {}
     for name, spec in system.components.items():
         if isinstance(spec, BlockSpec):
             key = _block_key(spec, steps[name], stop)
             if key not in by_key:
-                by_key[key] = _Exported(f"resources/{name}.fmu")
-                export_fmu(spec.block, work / by_key[key].source,
+                by_key[key] = f"resources/{name}.fmu"
+                export_fmu(spec.block, work / by_key[key],
                            solver=_solver(spec, steps[name]),
                            experiment=Experiment(stop_time=stop, step_size=steps[name]))
-            exported = by_key[key]
+            out[name] = by_key[key]
         else:  # an FMU component: ship its file
             source = pathlib.Path(scenario.components[name].fmu)
             source = source if source.is_absolute() else folder / source
-            exported = _Exported(f"resources/{name}.fmu")
-            shutil.copyfile(source, work / exported.source)
-        exported.components.append(name)
-        out[name] = exported
+            out[name] = f"resources/{name}.fmu"
+            shutil.copyfile(source, work / out[name])
     return out
 
 
@@ -247,12 +238,12 @@ def export_ssp(scenario: Scenario, folder: pathlib.Path, path: str | os.PathLike
     work = pathlib.Path(tempfile.mkdtemp(prefix="smcosim-ssp-"))
     try:
         exported = _export_fmus(system, scenario, folder, work)
-        ssd = ssd_document(scenario, system, {n: e.source for n, e in exported.items()})
+        ssd = ssd_document(scenario, system, exported)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.part")
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_NAME, ssd)
-            for member in sorted({e.source for e in exported.values()}):
+            for member in sorted(set(exported.values())):
                 zf.write(work / member, member)
         os.replace(tmp, path)
     finally:

@@ -1,7 +1,6 @@
 """SSP 1.0: export a scenario as .ssp, import it (and a third-party-style one) and run it."""
 from __future__ import annotations
 
-import shutil
 import tempfile
 import zipfile
 
@@ -90,6 +89,10 @@ def test_round_trip_gives_the_same_results(exported, tmp_path):
     assert native.at("motor_a.flange.w", 0.15) == pytest.approx(steady_speed(12), rel=1e-3)
     assert native.at("motor_b.flange.w", 0.15) == pytest.approx(steady_speed(6), rel=1e-3)
     assert fmu.at("motor_b.pin.v", 0.005) == 0.0 and fmu.at("motor_b.pin.v", 0.02) == 6.0
+    # a scenario of FMU components exports too (its FMU files are shipped as they are)
+    assert main(["export-ssp", str(tmp_path / "back.yaml"), "-o", str(tmp_path / "2.ssp")]) == 0
+    again = api.simulate_scenario(ssp.import_ssp(tmp_path / "2.ssp", tmp_path / "again.yaml"))
+    np.testing.assert_array_equal(again["motor_b.flange.w"], fmu["motor_b.flange.w"])
 
 
 def test_fmpy_ssp_simulator_runs_our_ssp(exported):
