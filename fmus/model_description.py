@@ -136,7 +136,12 @@ def _unknowns(block: Block, table: list[FmuVariable], kind: str):
     at_init = ("time", "state", "discrete_state", "input", "parameter")
     outputs = s.by_group.get("output", [])
     derivatives = s.by_group.get("derivative", [])
-    out = list(zip(outputs, s.dependencies(block.output, running)))
+    # a CS FMU applies a sample update on the first read at that instant, with the inputs
+    # present then: its outputs also depend on the inputs that the update z := F(u) reads
+    seen = block.output
+    if kind == "cs" and block.is_sampled and block.z.numel():
+        seen = ca.substitute(block.output, block.z, block.update)
+    out = list(zip(outputs, s.dependencies(seen, running)))
     der = list(zip(derivatives, s.dependencies(block.ode, ("time", "state", "input"))))
     init = (list(zip(outputs, s.dependencies(block.output, at_init)))
             + list(zip(derivatives, s.dependencies(block.ode, at_init))))

@@ -41,7 +41,8 @@ def _symbolic_input(spec: InputSpec, t: ca.SX) -> ca.SX | None:
         value = spec(t)
     except Exception:  # a float-only callable: fall back to zero-order hold
         return None
-    return ca.SX(value) if isinstance(value, (ca.SX, float, int)) else None
+    # float(SX) gives NaN instead of raising, so only a symbolic result counts as symbolic
+    return value if isinstance(value, ca.SX) else None
 
 
 def simulate(block: Block, stop_time: float, output_step: float,

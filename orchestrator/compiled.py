@@ -29,6 +29,7 @@ import numpy as np
 
 from models.errors import InputError, SimulationFailure
 from orchestrator.components import BlockSpec
+from orchestrator.recording import Recorder
 from orchestrator.result import Result
 from orchestrator.timing import TimeBase, derive_tick
 
@@ -196,10 +197,12 @@ class CompiledSystem:
         return np.concatenate([[0.0], x, z, np.zeros(self.ny)])
 
     def simulate(self, stop_time: float, record_interval: float | None = None,
-                 signals: list[str] | None = None, chunk: int = 2000) -> Result:
+                 signals: list[str] | None = None, chunk: int = 2000,
+                 output_dir: str | None = None, metadata: dict | None = None) -> Result:
         """Run from 0 to ``stop_time``; outputs every ``record_interval`` (default: base step).
 
-        Runs ``chunk`` steps per call; a non-finite value stops the run with a
+        Runs ``chunk`` steps per call and records them as it goes (with ``output_dir``, into the
+        files of :mod:`orchestrator.recording`); a non-finite value stops the run with a
         :class:`SimulationFailure` whose ``result`` holds every recorded step before it.
         """
         tb = self.time_base
@@ -211,11 +214,17 @@ class CompiledSystem:
         every = 1 if record_interval is None else tb.ticks("record interval",
                                                            record_interval) // base
         names = signals or self.output_names
+        unknown = [n for n in names if n not in self.output_names]
+        if unknown:
+            raise InputError(f"compiled mode records outputs only; {unknown} are not outputs "
+                             f"of any component")
         idx = [self.output_names.index(n) for n in names]
+        meta = {"mode": "compiled co-simulation (one CasADi step function)",
+                "base_step": self.h, "system": self.system.describe()} | dict(metadata or {})
+        recorder = Recorder(names, [self.units.get(n) for n in names], output_dir, meta)
         acc = self.initial_accumulator()
         chunk = max(every, chunk - chunk % every)
         mapped = self._step.mapaccum("chunk", chunk)
-        times, rows = [], []
         done = 0
         while done <= n_steps:
             count = min(chunk, n_steps + 1 - done)
@@ -225,29 +234,20 @@ class CompiledSystem:
             keep = [j for j in range(count) if (done + j) % every == 0]
             block = ys[np.ix_(idx, keep)].T if keep else np.zeros((0, len(idx)))
             bad = ~np.isfinite(block)
+            good = int(np.argwhere(bad)[0][0]) if bad.any() else len(keep)
+            for j in range(good):
+                recorder.write((done + keep[j]) * self.h, block[j])
             if bad.any():
-                first = int(np.argwhere(bad)[0][0])
-                times += [(done + keep[j]) * self.h for j in range(first)]
-                rows += list(block[:first])
-                signal = names[int(np.argwhere(bad[first])[0][0])]
+                t_bad = (done + keep[good]) * self.h
+                signal = names[int(np.argwhere(bad[good])[0][0])]
                 failure = SimulationFailure(
-                    f"non-finite value of {signal} at t = {(done + keep[first]) * self.h:g} s",
-                    component=signal.split(".")[0], time=(done + keep[first]) * self.h,
-                    signal=signal)
-                failure.result = self._result(times, rows, names, complete=False)
+                    f"non-finite value of {signal} at t = {t_bad:g} s",
+                    component=signal.split(".")[0], time=t_bad, signal=signal)
+                failure.result = recorder.close(False, {"failure": str(failure)})
                 raise failure
-            times += [(done + j) * self.h for j in keep]
-            rows += list(block)
             acc = np.asarray(acc_out)[:, -1]  # mapaccum returns every accumulator
             done += count
-        return self._result(times, rows, names)
-
-    def _result(self, times, rows, names, complete: bool = True) -> Result:
-        data = np.array(rows).reshape(len(times), len(names))
-        return Result(np.array(times), {n: data[:, j] for j, n in enumerate(names)},
-                      {n: self.units.get(n) for n in names}, complete=complete,
-                      metadata={"mode": "compiled co-simulation (one CasADi step function)",
-                                "base_step": self.h})
+        return recorder.close(True)
 
 
 def _rk4(f: ca.Function, t, x, z, u, p, h: float, substeps: int) -> ca.SX:

@@ -81,12 +81,15 @@ def evaluate_expectations(scenario: Scenario, outcomes: list[CaseOutcome]
     return results
 
 
-def _fmt(value) -> str:
+def _fmt(value, metric: str = "_mm") -> str:
+    """Signed mm with one decimal (as Table 6.1) for *_mm metrics, 4 significant digits else."""
     if value is None:
         return "N/A"
     if isinstance(value, float) and math.isnan(value):
         return "n/a"
-    return f"{value:+.1f}" if isinstance(value, (int, float)) else str(value)
+    if not isinstance(value, (int, float)):
+        return str(value)
+    return f"{value:+.1f}" if metric.endswith("_mm") else f"{value:.4g}"
 
 
 def _table(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
@@ -104,11 +107,11 @@ def _table(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
             o = by_cell.get((row, col))
             ours = None if o is None else o.metrics.get(m.metric)
             if o is not None and not o.complete:
-                ours_txt = f"{_fmt(ours)} (incomplete)"
+                ours_txt = f"{_fmt(ours, m.metric)} (incomplete)"
             else:
-                ours_txt = _fmt(ours)
+                ours_txt = _fmt(ours, m.metric)
             thesis = m.thesis.get(row, {}).get(col)
-            cells.append(f"{ours_txt} ({_fmt(thesis)})")
+            cells.append(f"{ours_txt} ({_fmt(thesis, m.metric)})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     return lines + [""]
 

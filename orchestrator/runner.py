@@ -25,6 +25,7 @@ from orchestrator import metrics as M
 from orchestrator.build import build_system, recorded_signals
 from orchestrator.compiled import CompiledSystem
 from orchestrator.plots import draw
+from orchestrator.recording import Recorder
 from orchestrator.report import CaseOutcome, evaluate_expectations, write_report
 from orchestrator.scenario import Metric, Scenario, SourceMap, cases
 
@@ -53,8 +54,9 @@ def compute_metric(metric: Metric, result: Any) -> float:
                                    metric.center, metric.window)
     if kind == "fitted_radius":
         return M.fitted_radius(t, y, np.asarray(result[metric.signal_y]), metric.window)
-    if kind == "convergence_time":
-        return M.convergence_time(t, y, metric.tolerance)
+    if kind == "convergence_time":  # into a band around the final value when a window is set
+        offset = M.final_value(t, y, metric.window) if metric.window else 0.0
+        return M.convergence_time(t, y - offset, metric.tolerance)
     if kind == "chattering":
         return M.chattering(t, y)
     if kind == "control_effort":
@@ -88,9 +90,12 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     try:
         if exp.mode == "fused":
             result = _run_fused(system, scenario, label)
+            _save(result, results_dir / slug(label), {"scenario": scenario.name, "case": label})
         elif exp.mode == "compiled":
             result = CompiledSystem(system, exp.step, exp.record_step).simulate(
-                exp.stop, exp.record_step, recorded_signals(scenario, system))
+                exp.stop, exp.record_step, recorded_signals(scenario, system),
+                output_dir=str(results_dir / slug(label)),
+                metadata={"scenario": scenario.name, "case": label})
         else:
             result = system.run(exp.stop, algorithm=exp.master,
                                 record=recorded_signals(scenario, system),
@@ -118,6 +123,15 @@ def _run_fused(system: Any, scenario: Scenario, label: str) -> Any:
     except RuntimeError as exc:  # CVODES failure inside CasADi
         raise SimulationFailure(f"case {label}: the fused CVODES integration failed: "
                                 f"{str(exc).splitlines()[-1]}") from None
+
+
+def _save(result: Any, folder: pathlib.Path, metadata: dict) -> None:
+    """Write a result computed in memory into the files of :mod:`orchestrator.recording`."""
+    recorder = Recorder(result.names, [result.units.get(n) for n in result.names], folder,
+                        dict(result.metadata) | metadata)
+    for k, t in enumerate(result.time):
+        recorder.write(float(t), [result.signals[n][k] for n in result.names])
+    recorder.close(result.complete)
 
 
 def _timing_rows(metadata: dict) -> list[dict]:

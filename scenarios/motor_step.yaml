@@ -26,6 +26,7 @@ experiment:
   stop: 1.5
   step: 0.0001
   record_step: 0.0005
+  mode: compiled
 record: [motor.flange.phi, motor.flange.w, controller.u, controller.s, motor.pin.i]
 metrics:
   - {name: rise_time, kind: rise_time, signal: motor.flange.phi, reference: 20.0}

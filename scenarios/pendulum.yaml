@@ -25,6 +25,7 @@ experiment:
   stop: 10.0
   step: 0.0005
   record_step: 0.005
+  mode: compiled
 record: [pendulum.x, pendulum.x_dot, pendulum.theta, pendulum.theta_dot, pendulum.energy,
          controller.force, controller.s1, controller.s2]
 metrics:

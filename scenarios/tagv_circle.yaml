@@ -98,7 +98,8 @@ record: [vehicle.x, vehicle.y, vehicle.theta, path.error, vision.estimate.x, vis
 metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
      radius: 3.0, center: [0.0, 3.0], window: 8.0}
-  - {name: convergence_time, kind: convergence_time, signal: path.error, tolerance: 0.01}
+  - {name: convergence_time, kind: convergence_time, signal: path.error, tolerance: 0.005,
+     window: 8.0}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
   - {name: control_effort, kind: control_effort, signal: controller.yaw_rate_cmd}
   - {name: max_voltage, kind: max_abs, signal: loop_R.v}
