@@ -30,10 +30,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
+import casadi as ca
+import numpy as np
 import sympy as sp
 
 from models.block import Block
-from models.design.symbolic import LinearModel, formula, linear_model
+from models.design.symbolic import LinearModel, formula, linear_model, operating_point
 from models.errors import InputError
 
 NORMALISATIONS = ("input", "damping", "inertia")
@@ -141,6 +143,110 @@ def energy_coefficients(block: Block, coordinate: str, rate: str, input: str,
         normalisation=normalisation, beta=sp.simplify(factor),
         Gamma=sp.simplify(-a_v * factor), alpha=sp.simplify(-a_q * factor),
         input_gain=sp.simplify(b_u * factor), coupling=coupling, model=model)
+
+
+def _monomial(expr: ca.SX, block: Block, p: np.ndarray, symbols: dict[str, sp.Symbol]
+              ) -> sp.Expr:
+    """A scalar CasADi function of the parameters as the monomial C * prod(p_i^e_i) that it
+    is locally (integer elasticities e_i = d ln f / d ln p_i), or its value when it is not."""
+    f = ca.Function("coefficient", [block.p], [expr, ca.jacobian(expr, block.p)])
+    value, grad = (np.array(v.full(), dtype=float).ravel() for v in f(p))
+    if value[0] == 0.0:
+        return sp.Integer(0)
+    elasticity = grad * p / value[0]
+    exponents = np.round(elasticity)
+    if np.max(np.abs(elasticity - exponents)) > 1e-9:
+        return sp.Float(value[0], 6)
+    product = sp.Integer(1)
+    for name, e, v in zip(block.names("parameters"), exponents, p):
+        if e:
+            product *= symbols[name] ** int(e)
+    scale = value[0] / float(product.subs({symbols[k]: v for k, v in
+                                           zip(block.names("parameters"), p)}))
+    return _nice(scale) * product
+
+
+def _nice(value: float) -> sp.Expr:
+    """A constant as a small rational where it is one (1/2, -1, 3), else a float."""
+    ratio = sp.Rational(value).limit_denominator(100)
+    return ratio if abs(float(ratio) - value) <= 1e-9 * max(1.0, abs(value)) else sp.Float(value, 6)
+
+
+def effort_coefficients(block: Block, coordinate: str | None, rate: str,
+                        effort: Mapping[str, str], actuation: str,
+                        at: Mapping[str, float] | None = None,
+                        parameters: Mapping[str, float] | None = None) -> EnergyCoefficients:
+    """beta, Gamma, alpha of a coordinate driven by a generalised force made of outputs.
+
+    For a plant written beta q'' = E - R(q, q') with the effort E = sum w_i y_i of outputs
+    (e.g. (3.12): E = F_R + F_L; (3.13): E = B/2 (F_R - F_L)) while its inputs are something
+    else (track speeds), the inertia is beta = (dE/du) / (dq''/du) for an input u that acts
+    only through E (``actuation``), and the resistance R = E - beta q'' gives Gamma = dR/dq',
+    alpha = dR/dq. ``effort`` maps output names to weights, CasADi-parsable formulas in the
+    block's parameter names (``{"track_R.f": "B/2", "track_L.f": "-B/2"}``). The input gain
+    is 1 (E is the input). ``coordinate`` None: the block has no state for the coordinate
+    itself (the travelled distance s of (3.12)), so alpha = 0.
+
+    Large blocks (the skid-steering vehicle) are differentiated numerically in CasADi only;
+    each coefficient is reported as the monomial in the parameters it is locally (``Iz``,
+    ``m``), found from its elasticities, or as a number.
+    """
+    where = f"{block.name}/{block.level}"
+    op = operating_point(block, at)
+    try:
+        p = block.parameter_vector(parameters)
+    except KeyError as exc:
+        raise InputError(f"design parameters: {exc.args[0]}") from None
+    for name, group in ((coordinate or rate, "states"), (rate, "states"), (actuation, "inputs")):
+        if name not in block.names(group):
+            raise InputError(f"effort coefficients of {where}: '{name}' is not one of "
+                             f"{block.names(group)}")
+    outputs = block.names("outputs")
+    unknown = [o for o in effort if o not in outputs]
+    if unknown:
+        raise InputError(f"effort coefficients of {where}: outputs {unknown} do not exist; "
+                         f"outputs are {outputs}")
+    params = {name: block.p[i] for i, name in enumerate(block.names("parameters"))}
+    E = sum((_weight(w, params) * block.output[outputs.index(o)] for o, w in effort.items()),
+            ca.SX(0))
+    r, u = block.index("states", rate), block.index("inputs", actuation)
+    acc = block.ode[r]
+    at_op = lambda e: ca.substitute(e, ca.vertcat(block.t, block.x, block.z, block.u),  # noqa: E731
+                                    ca.vertcat(0.0, op["x"], op["z"], op["u"]))
+    d_acc = at_op(ca.jacobian(acc, block.u[u]))
+    if float(ca.Function("check", [block.p], [d_acc])(p)) == 0.0:
+        raise InputError(f"effort coefficients of {where}: input '{actuation}' does not act on "
+                         f"der({rate}) at this operating point")
+    beta = at_op(ca.jacobian(E, block.u[u])) / d_acc
+    resistance = lambda j: at_op(ca.jacobian(E, block.x[j])) - beta * at_op(  # noqa: E731
+        ca.jacobian(acc, block.x[j]))
+    symbols = {name: sp.Symbol(name, real=True) for name in block.names("parameters")}
+    mono = lambda e: _monomial(e, block, p, symbols)  # noqa: E731
+    q = block.index("states", coordinate) if coordinate else None
+    coupling = {}
+    for j, s in enumerate(block.names("states")):
+        if j not in (q, r):
+            value = mono(resistance(j))
+            if value != 0:
+                coupling[s] = value
+    model = LinearModel(block, sp.zeros(0, 0), sp.zeros(0, 0), tuple(block.names("states")),
+                        tuple(block.names("inputs")), symbols,
+                        dict(zip(block.names("parameters"), map(float, p))))
+    return EnergyCoefficients(
+        block=where, coordinate=coordinate or f"integral of {rate}", rate=rate,
+        input="+".join(effort), normalisation="effort", beta=mono(beta),
+        Gamma=mono(resistance(r)), alpha=mono(resistance(q)) if q is not None else sp.Integer(0),
+        input_gain=sp.Integer(1), coupling=coupling, model=model)
+
+
+def _weight(text: str, params: Mapping[str, ca.SX]) -> ca.SX:
+    """A weight formula (numbers, parameter names, + - * /) as a CasADi expression."""
+    expr = sp.sympify(text)
+    unknown = sorted(str(s) for s in expr.free_symbols if str(s) not in params)
+    if unknown:
+        raise InputError(f"effort weight '{text}': unknown parameters {unknown}")
+    return sp.lambdify([sp.Symbol(n) for n in params], expr, modules=[{"sqrt": ca.sqrt}])(
+        *params.values())
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ a statement about the plant near its operating point, where limits are not activ
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -27,6 +27,8 @@ _UNARY = {
     ca.OP_INV: lambda a: 1 / a, ca.OP_TWICE: lambda a: 2 * a, ca.OP_ATAN: sp.atan,
     ca.OP_ASIN: sp.asin, ca.OP_ACOS: sp.acos, ca.OP_SINH: sp.sinh, ca.OP_COSH: sp.cosh,
     ca.OP_FLOOR: sp.floor, ca.OP_CEIL: sp.ceiling, ca.OP_ASSIGN: lambda a: a,
+    ca.OP_EXPM1: lambda a: sp.exp(a) - 1, ca.OP_LOG1P: lambda a: sp.log(1 + a),
+    ca.OP_ERF: sp.erf, ca.OP_ATANH: sp.atanh, ca.OP_ASINH: sp.asinh, ca.OP_ACOSH: sp.acosh,
 }
 _BINARY = {
     ca.OP_ADD: lambda a, b: a + b, ca.OP_SUB: lambda a, b: a - b,
@@ -143,8 +145,9 @@ def to_sympy(expr: ca.SX, symbols: dict[str, sp.Symbol] | None = None,
 class LinearModel:
     """Linearisation of a block at an operating point, with the parameters kept symbolic.
 
-    ``A`` = d(der x)/dx and ``B`` = d(der x)/du as sympy matrices in the parameter symbols;
-    ``symbols`` maps every parameter name to its symbol, ``nominal`` to its value.
+    ``A`` = d(der x)/dx, ``B`` = d(der x)/du, ``C`` = dy/dx, ``D`` = dy/du as sympy matrices
+    in the parameter symbols; ``symbols`` maps every parameter name to its symbol, ``nominal``
+    to its value.
     """
 
     block: Block
@@ -154,6 +157,8 @@ class LinearModel:
     inputs: tuple[str, ...]
     symbols: dict[str, sp.Symbol]
     nominal: dict[str, float]
+    C: sp.Matrix | None = None
+    D: sp.Matrix | None = None
 
     def value(self, expr: sp.Expr) -> float:
         """Numeric value of a formula at the nominal parameters."""
@@ -185,10 +190,14 @@ def operating_point(block: Block, at: Mapping[str, float] | None) -> dict[str, n
 
 def linear_model(block: Block, at: Mapping[str, float] | None = None,
                  parameters: Mapping[str, float] | None = None,
-                 time: float = 0.0) -> LinearModel:
-    """Jacobians of ``block``'s ODE at the operating point ``at``, parameters symbolic.
+                 time: float = 0.0, outputs: bool = False,
+                 keep: Sequence[str] | None = None) -> LinearModel:
+    """Jacobians of ``block``'s ODE (and of its outputs if ``outputs``) at the operating point
+    ``at``, parameters symbolic.
 
     ``at`` overrides state/input start values, ``parameters`` the nominal parameter values.
+    ``keep`` names the parameters kept symbolic (default: all); the others are inserted as
+    numbers before the translation, which keeps the formulas of large blocks small.
     """
     op = operating_point(block, at)
     try:
@@ -198,13 +207,27 @@ def linear_model(block: Block, at: Mapping[str, float] | None = None,
     nominal = dict(zip(block.names("parameters"), map(float, p_nom)))
     numeric = ca.vertcat(block.t, block.x, block.z, block.u)
     values = ca.vertcat(time, op["x"], op["z"], op["u"])
+    if keep is not None:
+        unknown = sorted(set(keep) - set(nominal))
+        if unknown:
+            raise InputError(f"design parameters: {block.name}/{block.level} has no parameters "
+                             f"{unknown}")
+        fixed = [i for i, name in enumerate(nominal) if name not in keep]
+        numeric = ca.vertcat(numeric, *[block.p[i] for i in fixed])
+        values = ca.vertcat(values, *[p_nom[i] for i in fixed])
     jac_x = ca.substitute(ca.jacobian(block.ode, block.x), numeric, values)
     jac_u = ca.substitute(ca.jacobian(block.ode, block.u), numeric, values)
     symbols: dict[str, sp.Symbol] = {}
     A = to_sympy(jac_x, symbols, nominal)
     B = to_sympy(jac_u, symbols, nominal)
+    C = D = None
+    if outputs:
+        C = to_sympy(ca.substitute(ca.jacobian(block.output, block.x), numeric, values),
+                     symbols, nominal)
+        D = to_sympy(ca.substitute(ca.jacobian(block.output, block.u), numeric, values),
+                     symbols, nominal)
     return LinearModel(block, A, B, tuple(block.names("states")), tuple(block.names("inputs")),
-                       symbols, nominal)
+                       symbols, nominal, C, D)
 
 
 def formula(expr: sp.Expr) -> str:
