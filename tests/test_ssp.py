@@ -234,10 +234,6 @@ def test_export_removes_its_private_temporary_folders(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir() if p.name != "tmp"] == ["small.ssp"]
 
 
-@pytest.mark.xfail(reason="exported FMUs' ModelStructure omits output dependencies through the "
-                          "discrete update of sampled blocks (vision, planner), so the master "
-                          "orders them before their sources at sample instants; fix in "
-                          "fmus/model_description.py", strict=False)
 def test_tagv_circle_round_trip_reproduces_the_results(repo_root, tmp_path):
     overrides = {"experiment.stop": 2.0, "experiment.mode": "cosim"}
     scenario, sources, folder = api.load(repo_root / "scenarios" / "tagv_circle.yaml",
