@@ -19,9 +19,9 @@ COMMAND_MODULES = {
     "export": "orchestrator.commands.export",
     "check": "orchestrator.commands.check",
     "run": "orchestrator.commands.run",
+    "sweep": "orchestrator.commands.sweep",
     "export-ssp": "orchestrator.commands.export_ssp",
     "import-ssp": "orchestrator.commands.import_ssp",
-    "sweep": "orchestrator.commands.sweep",
 }
 
 
