@@ -1,0 +1,450 @@
+"""The design rules applied to the thesis's plants, each as a list of :class:`Check` verdicts.
+
+Every derived number comes from the blocks' equations (energy coefficients, limits,
+sensitivities, closed-loop poles); the thesis's printed values are the quotations next to them.
+Verdicts: ``holds``, ``violated``, ``not applicable``, ``thesis value inconsistent`` (the
+thesis prints a value or formula our derivation does not reproduce). Checks marked ``erratum``
+are the items of PRODUCT.md section 6.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from models import registry
+from models.block import Block
+from models.design import limits, lyapunov
+from models.design.energy import (LAMBDA, effort_coefficients, energy_coefficients,
+                                  gain_relation)
+from models.design.linearize import feedback_loop, fused_state_space
+from models.design.root_locus import MARGINAL, GainSweep, classify
+from models.design.sensitivity import (equal, implicit_sensitivity, linear_law,
+                                       same_up_to_sign, sliding_condition)
+from models.design.symbolic import formula, linear_model
+
+HOLDS, VIOLATED, NOT_APPLICABLE, INCONSISTENT = (
+    "holds", "violated", "not applicable", "thesis value inconsistent")
+
+
+@dataclass(frozen=True)
+class Check:
+    """One rule's verdict, our derived value and the thesis's printed one."""
+
+    plant: str
+    rule: str
+    equation: str
+    verdict: str
+    derived: Any
+    thesis: Any = None
+    unit: str = ""
+    note: str = ""
+    erratum: bool = False
+
+    def describe(self) -> dict:
+        """JSON-ready check (numbers rounded to 6 significant digits)."""
+        d = asdict(self)
+        for key in ("derived", "thesis"):
+            if isinstance(d[key], float):
+                d[key] = float(f"{d[key]:.6g}")
+        return d
+
+
+def agree(derived: float, thesis: float, rtol: float = 0.005) -> str:
+    """``holds`` when the thesis's value matches ours within ``rtol``, else inconsistent."""
+    return HOLDS if abs(derived - thesis) <= rtol * max(abs(thesis), 1e-12) else INCONSISTENT
+
+
+# ------------------------------------------------------------------------------ motor (ch. 4)
+def motor_checks(motor: Block, drive: Block | None = None, slopes=(15.42, 110.0)) -> list[Check]:
+    """(3.41), (4.32)-(4.35), (4.36)-(4.50), Lyapunov (4.21)-(4.26) for a dc_motor block."""
+    P = f"{motor.name}/{motor.level}"
+    fast = [s for s in motor.names("states") if s not in ("phi", "w")]
+    damp = energy_coefficients(motor, "phi", "w", "pin.v", "damping", eliminate=fast)
+    inert = energy_coefficients(motor, "phi", "w", "pin.v", "inertia", eliminate=fast)
+    relation = gain_relation(damp)
+    T_m, K_m = limits.time_constant(damp), limits.gain_constant(damp)
+    checks = [
+        Check(P, "inertia beta = T_m (damping normalisation, Gamma = 1)", "(4.33)", agree(
+            damp.value("beta"), 0.018, 0.01), damp.value("beta"), 0.018, "s",
+              f"beta = {formula(damp.beta)}"),
+        Check(P, "Gamma, alpha", "(4.33)", HOLDS if (damp.value("Gamma"), damp.value("alpha"))
+              == (1.0, 0.0) else INCONSISTENT, f"Gamma = {formula(damp.Gamma)}, "
+              f"alpha = {formula(damp.alpha)}", "Gamma = 1, alpha = 0"),
+        Check(P, "k(lambda)", "(4.34)-(4.35)", HOLDS, relation.numeric_formula(),
+              "k = 0.018 lambda^2/2 + lambda", note=f"k = {formula(relation.expr)}"),
+    ]
+    # (3.41) and (4.32): the transfer function theta/E_a = K_m/(s (T_m s + 1)) and the sign
+    s = sp.Symbol("s")
+    model = linear_model(motor)
+    tf = _transfer_function(model, "pin.v", s)
+    expected = K_m.value / (s * (T_m.value * s + 1))
+    probe = {s: 1j}
+    is_theta_over_ea = (abs(complex((tf - expected).subs(probe)))
+                        < 1e-9 * abs(complex(expected.subs(probe))))
+    checks.append(Check(P, "transfer function of the motor", "(3.41)", INCONSISTENT
+                        if is_theta_over_ea else VIOLATED,
+                        f"theta/E_a = {sp.sstr(tf.evalf(4))}", "E_a/theta = K_m/(s(T_m s+1))",
+                        note="the derived theta/E_a has the thesis's right-hand side: (3.41) "
+                             "is written upside down", erratum=True))
+    checks.append(Check(P, "sign of the input in the time-domain model", "(4.32)",
+                        INCONSISTENT if damp.value("input_gain") > 0 else HOLDS,
+                        f"T_m th'' + th' = +{damp.value('input_gain'):.4g} e_a",
+                        "T_m th'' + th' + K_m e_a = 0 (input gain -K_m)",
+                        note="(4.31) gives +K_m; (4.32) flips the input's sign", erratum=True))
+    # Table 4.1's b_L = 0.1 vs b = 0.01
+    w_max = limits.maximum_speed(damp)
+    T_table = limits.time_constant(damp).expr.subs(damp.model.symbols["b"], 0.1)
+    T_table = float(T_table.subs({damp.model.symbols[k]: v for k, v in
+                                  damp.model.nominal.items()}))
+    w_table = limits.maximum_speed(damp, overrides={"b": 0.1}).value
+    checks.append(Check(P, "T_m and maximum speed with Table 4.1's b_L = 0.1 vs b = 0.01",
+                        "Table 4.1, (4.38)", agree(T_table, 0.018, 0.01),
+                        f"b = {damp.model.nominal['b']}: T_m = {T_m.value:.4g} s, "
+                        f"speed {w_max.value:.2f} rad/s; b = 0.1: T_m = {T_table:.4g} s, "
+                        f"speed {w_table:.2f} rad/s", "b_L = 0.1 with T_m = 0.018 s, 154.21 rad/s",
+                        note="only b = 0.01 N m s/rad reproduces T_m = 0.018 s and 154.21 rad/s",
+                        erratum=True))
+    unloaded = limits.maximum_speed(damp, overrides={"b": 0.0})
+    checks.append(Check(P, "maximum speed unloaded", "(4.38)", agree(unloaded.value, 560.3),
+                        unloaded.value, 560.3, "rad/s",
+                        f"{formula(w_max.expr)} with b = 0; 560.3 rad/s needs b = "
+                        f"{limits.damping_for_speed(damp, 560.3):.3g} N m s/rad"))
+    checks.append(Check(P, "maximum speed with b = 0.01", "(4.38)", agree(w_max.value, 154.21),
+                        w_max.value, 154.21, "rad/s", formula(w_max.expr)))
+    printed, exact = limits.reaching_displacement(damp)
+    checks.append(Check(P, "angle travelled while reaching full speed (4 T_m)", "4.8.2",
+                        agree(printed.value, 11.15), printed.value, 11.15, "rad",
+                        f"the thesis's 11.15 is th'_m * 4 T_m; the first-order response "
+                        f"really covers {exact.value:.2f} rad in 4 T_m"))
+    lam_4_39 = w_max.value / 10.0
+    checks.append(Check(P, "slope for a 10 rad sliding phase", "(4.39)", agree(lam_4_39, 15.42),
+                        lam_4_39, 15.42, "1/s"))
+    for lam, printed_k in zip(slopes, (17.16, 218.9)):
+        checks.append(Check(P, f"k at lambda = {lam}", "(4.35)", agree(relation.k(lam),
+                            printed_k), relation.k(lam), printed_k, "",
+                            erratum=lam == 15.42,
+                            note="(4.35) with T_m = 0.018 s gives "
+                                 f"{0.009 * lam**2 + lam:.2f}"))
+    _, lam_43 = limits.optimum_slope(relation)
+    checks.append(Check(P, "optimum slope from b th' = k th on the surface", "(4.40)-(4.43)",
+                        INCONSISTENT if lam_43.value < 0 else agree(lam_43.value, 110.0, 0.03),
+                        lam_43.value, 110.0, "1/s",
+                        f"lambda = {formula(lam_43.expr)} is negative as written; its "
+                        f"magnitude {abs(lam_43.value):.1f} is the thesis's 'optimum' 110",
+                        erratum=True))
+    dtheta, lam_50 = limits.sliding_displacement(inert, w_max)
+    checks.append(Check(P, "sliding displacement", "(4.46)-(4.49)", agree(dtheta.value, 1.39),
+                        dtheta.value, 1.39, "rad", formula(dtheta.expr)))
+    checks.append(Check(P, "slope from the sliding displacement", "(4.50)",
+                        agree(lam_50.value, 110.6), lam_50.value, 110.6, "1/s",
+                        f"lambda = {formula(lam_50.expr)} = 2/T_m"))
+    for lam in slopes:
+        lya = lyapunov.check(damp, relation.k(lam), lam, extent=(10.0, w_max.value))
+        checks.extend(_lyapunov_checks(P, lya, lam))
+    if drive is not None:
+        checks.append(_drive_check(motor, drive))
+    return checks
+
+
+def _transfer_function(model, input: str, s: sp.Symbol) -> sp.Expr:
+    """theta/E_a of the motor from its linear model (the angle state 'phi')."""
+    A = model.A.subs({model.symbols[k]: v for k, v in model.nominal.items()})
+    B = model.B.subs({model.symbols[k]: v for k, v in model.nominal.items()})
+    u = model.inputs.index(input)
+    q = model.states.index("phi")
+    C = sp.zeros(1, A.rows)
+    C[0, q] = 1
+    return sp.simplify((C * (s * sp.eye(A.rows) - A).inv() * B[:, u])[0])
+
+
+def _lyapunov_checks(plant: str, lya: lyapunov.LyapunovCheck, lam: float) -> list[Check]:
+    grid = lya.describe()["grid"]
+    return [
+        Check(plant, f"Lyapunov candidate V at lambda = {lam}", "(4.21)",
+              HOLDS if lya.definiteness == "positive definite" else VIOLATED,
+              f"{formula(lya.candidate)}: {lya.definiteness}", "positive definite",
+              note="alpha = 0: V does not depend on the position, it bounds the speed only"
+              if lya.definiteness == "positive semi-definite" else ""),
+        Check(plant, f"V' < 0 in the reaching mode (x x' < 0) at lambda = {lam}", "(4.23)",
+              HOLDS if lya.reaching_holds and lya.reaching_violations == 0 else VIOLATED,
+              f"{formula(lya.reaching_derivative)}; {grid['reaching']}",
+              "x'[(beta/m)(k-k_s)+alpha] - b x'^2, negative iff k > k_s",
+              note=f"condition {formula(lya.reaching_condition)}; (4.23) as printed "
+                   f"{'matches' if lya.thesis_4_23_matches else 'misses the factor x'}"),
+        Check(plant, f"V' < 0 in the sliding mode at lambda = {lam}", "(4.26)",
+              HOLDS if lya.sliding_holds and lya.sliding_violations == 0 else VIOLATED,
+              f"{formula(lya.sliding_derivative)}; {grid['sliding']}",
+              "-[(xi/m) b x'^2 - (k-k_s) x'^2/lambda], negative iff k > k_s",
+              note=f"condition {formula(lya.sliding_condition)}; (4.26) as printed "
+                   f"{'matches' if lya.thesis_4_26_matches else 'has the (k - k_s) term with the opposite sign'}"),
+    ]
+
+
+def _drive_check(motor: Block, drive: Block, radius: float = 3.0, speed: float = 0.8,
+                 rated_current: float = 6.1) -> Check:
+    """(3.21) required outer-track thrust vs the drive's available thrust at rated current."""
+    try:
+        from models.vehicle import defaults, required_thrust
+        needed = required_thrust(speed, speed / radius, defaults())[0]
+        how = "models.vehicle.required_thrust ((3.39) at speed)"
+    except ImportError:
+        needed = limits.required_thrust_outer(
+            dict(m=52.0, g=9.81, B=0.43, l=0.7, mu_t=0.9, f0=0.03, fs=0.00015), speed)
+        how = "(3.21) derived here"
+    available = limits.available_thrust(motor, drive, rated_current)
+    return Check(f"{motor.name}+{drive.name}", f"required vs available track thrust "
+                 f"(R = {radius} m, V = {speed} m/s)", "(3.21)",
+                 HOLDS if available["thrust"] >= needed else VIOLATED,
+                 f"available {available['thrust']:.1f} N (K_T i = {available['motor_torque']:.3f}"
+                 f" N m at {rated_current} A, / (n r)), required {needed:.1f} N", None, "N",
+                 f"required thrust from {how}; a violated check means an undersized drive")
+
+
+# ------------------------------------------------------------------------- pendulum (ch. 5)
+def pendulum_checks(pendulum: Block, gains: dict[str, float] | None = None) -> list[Check]:
+    """(5.12)-(5.13), (5.16)-(5.18), (5.33)-(5.42), poles, P boundary, PD loops (5.43)-(5.46)."""
+    g = {"lambda1": 0.7, "lambda2": 13.66, "lambda1_pi": 2.0, "k3": 9.0} | dict(gains or {})
+    P = f"{pendulum.name}/{pendulum.level}"
+    cart = energy_coefficients(pendulum, "cart_position", "cart_speed", "force")
+    pend = energy_coefficients(pendulum, "pendulum_angle", "pendulum_rate", "force")
+    k1_rel, k2_rel = gain_relation(cart), gain_relation(pend)
+    sym = cart.model.symbols
+    M, m, l, grav = (sym[n] for n in ("M", "m", "l", "g"))
+    values = {sym[k]: v for k, v in cart.model.nominal.items()}
+    thesis_513 = M * LAMBDA**2 / 2 + (M + m) * grav / 2
+    k2 = k2_rel.k(g["lambda2"])
+    checks = [
+        Check(P, "cart relation k1(lambda1)", "(5.12), (5.21)", HOLDS if equal(
+            k1_rel.expr, M * LAMBDA**2 / 2) else INCONSISTENT, formula(k1_rel.expr),
+              "M lambda1^2/2 = lambda1^2", note=k1_rel.numeric_formula()),
+        Check(P, "pendulum relation k2(lambda2)", "(5.13)", HOLDS if equal(
+            k2_rel.expr, thesis_513) else INCONSISTENT, formula(k2_rel.expr),
+              "M lambda2^2/2 + (M+m) g/2", note=f"derived beta_2 = {formula(pend.beta)}: (5.13) "
+              f"omits l; numerically {k2_rel.numeric_formula()} = (5.22)", erratum=True),
+        Check(P, f"k2 at lambda2 = {g['lambda2']}", "(5.13), (5.22)", agree(k2, 103.6), k2, 103.6,
+              "N/rad", f"(5.13) as printed gives "
+              f"{float(thesis_513.subs(values).subs(LAMBDA, g['lambda2'])):.1f}", erratum=True),
+        Check(P, "stiffness sign of the pendulum coordinate", "(4.20) with (5.2)", HOLDS,
+              f"alpha_2 = {formula(pend.alpha)} (destabilising)", "+(M+m) g",
+              note="(4.20) is applied with |alpha| as the thesis does; signed, k2 would be "
+                   f"{gain_relation(pend, 'signed').k(g['lambda2']):.1f}"),
+    ]
+    checks += _sensitivity_checks(P, cart.model, k1_rel, k2_rel, g)
+    checks += _pole_checks(pendulum)
+    return checks
+
+
+def _sensitivity_checks(P, model, k1_rel, k2_rel, g) -> list[Check]:
+    sym = model.symbols
+    M, m, l, grav = (sym[n] for n in ("M", "m", "l", "g"))
+    values = {sym[k]: v for k, v in model.nominal.items()}
+    l1, l2 = sp.Symbol("lambda1", positive=True), sp.Symbol("lambda2", positive=True)
+    law, k = linear_law({"cart_position": "k1", "pendulum_angle": "k2", "cart_speed": "k3",
+                         "pendulum_rate": "k4"})
+    p_law = law.subs({k["k3"]: 0, k["k4"]: 0})
+    out = []
+    F1 = sliding_condition(model, "cart_position", "cart_speed", "force", l1, p_law)
+    s516 = implicit_sensitivity(F1, "pendulum_angle", "cart_speed", "(5.16)")
+    out.append(Check(P, "d theta / d x_dot on the cart surface", "(5.16)",
+                     HOLDS if equal(s516.expr, -M * l1 / (k["k2"] - m * grav)) else INCONSISTENT,
+                     formula(s516.expr), "-M lambda1/(k2 - m g)"))
+    k2_expr = k2_rel.expr.subs(LAMBDA, l2)
+    bound_l1 = s516.bound(l1, values | {k["k2"]: 100.0})
+    bound_518 = sp.simplify(bound_l1.subs(k["k2"], k2_expr))
+    lam1_max = float(bound_518.subs(values).subs(l2, g["lambda2"]))
+    out.append(Check(P, f"lambda1 bound at lambda2 = {g['lambda2']}", "(5.18)",
+                     agree(lam1_max, 51.3), lam1_max, 51.3, "1/s",
+                     f"lambda1 < {formula(bound_518)}; chosen lambda1 = {g['lambda1']}: "
+                     f"{'holds' if g['lambda1'] < lam1_max else 'violated'}"))
+    out.append(Check(P, f"lambda1 = {g['lambda1']} within (5.18)", "(5.18)",
+                     HOLDS if g["lambda1"] < lam1_max else VIOLATED, g["lambda1"], None, "1/s",
+                     f"ratio {g['lambda1'] / lam1_max:.3f} of the bound"))
+    lam1_of_k1 = sp.solve(sp.Eq(k1_rel.expr.subs(LAMBDA, l1), k["k1"]), l1)[0]
+    bound_517 = sp.solve(sp.Eq(lam1_of_k1, bound_l1), k["k1"])[0]
+    out.append(Check(P, "k1 bound", "(5.17)", HOLDS if equal(
+        bound_517, (k["k2"] - m * grav)**2 / (2 * M)) else INCONSISTENT,
+        f"k1 < {formula(bound_517)}", "(k2 - m g)^2/(2M)"))
+    F2 = sliding_condition(model, "pendulum_angle", "pendulum_rate", "force", l2, p_law)
+    s520 = implicit_sensitivity(F2, "pendulum_angle", "cart_speed", "(5.20)")
+    out.append(Check(P, "sensitivity on the pendulum surface", "(5.19)-(5.20)", NOT_APPLICABLE,
+                     s520.reason, "no information (no cart velocity)"))
+    # pure-inertial SMC (5.31)-(5.42)
+    F1 = sliding_condition(model, "cart_position", "cart_speed", "force", l1, law)
+    F2 = sliding_condition(model, "pendulum_angle", "pendulum_rate", "force", l2, law)
+    s533 = implicit_sensitivity(F1, "pendulum_angle", "cart_speed", "(5.33)")
+    s535 = implicit_sensitivity(F2, "pendulum_angle", "cart_speed", "(5.35)")
+    s538 = implicit_sensitivity(F1, "pendulum_rate", "cart_speed", "(5.38)")
+    s539 = implicit_sensitivity(F2, "pendulum_rate", "cart_speed", "(5.39)")
+    for sens, printed in ((s533, -(M * l1 + k["k3"]) / (k["k2"] - m * grav)),
+                          (s535, k["k3"] / (k["k2"] - (M + m) * grav)),
+                          (s538, -(M * l1 + k["k3"]) / k["k4"]),
+                          (s539, k["k3"] / (k["k4"] - l2 * M * l))):
+        verdict = HOLDS if equal(sens.expr, printed) else INCONSISTENT
+        out.append(Check(P, f"pure-inertial sensitivity {sens.of}/{sens.wrt}", sens.label,
+                         verdict, formula(sens.expr), sp.sstr(printed),
+                         note="same magnitude, opposite sign" if same_up_to_sign(
+                             sens.expr, printed) else ""))
+    k2_val = float(k2_rel.k(g["lambda2"]))
+    at = values | {k["k2"]: k2_val, l1: g["lambda1_pi"], l2: g["lambda2"]}
+    k3_536 = float(s533.bound(k["k3"], at).subs(at))
+    k3_537 = float(s535.bound(k["k3"], at).subs(at))
+    out.append(Check(P, f"k3 bound (k2 = {k2_val:.1f}, lambda1 = {g['lambda1_pi']})",
+                     "(5.36)-(5.37)", agree(min(k3_536, k3_537), 82.7), min(k3_536, k3_537),
+                     82.7, "N.s/m", f"(5.36): {k3_536:.2f}, (5.37): {k3_537:.2f}; "
+                     f"k3 = {g['k3']} {'holds' if g['k3'] < min(k3_536, k3_537) else 'violated'}"))
+    roots = sorted(float(r.subs(at | {k["k3"]: g["k3"]})) for r in
+                   sp.solve(sp.Eq(s539.expr**2, 1 / l**2), k["k4"]))
+    derived_542 = float(sp.solve(sp.Eq(s539.expr, 1 / l), k["k4"])[0].subs(
+        at | {k["k3"]: g["k3"]}))
+    out.append(Check(P, f"k4 from d theta_dot/d x_dot = 1/l at k3 = {g['k3']}", "(5.40)-(5.42)",
+                     INCONSISTENT if abs(derived_542 - 18.16) > 0.01 else HOLDS, derived_542,
+                     18.16, "N.s/rad",
+                     f"the derived (5.39) gives k4 = M l lambda2 - l k3; |d theta_dot/d x_dot| "
+                     f"= 1/l has the roots {roots[0]:.2f} and {roots[1]:.2f}: the thesis's "
+                     "18.16 is the second, from its sign of (5.39)"))
+    return out
+
+
+def _pole_checks(pendulum: Block) -> list[Check]:
+    P = f"{pendulum.name}/{pendulum.level}"
+    from models.design.linearize import linearize
+    open_loop = linearize(pendulum).poles()
+    expected = np.array([-4.539, 0.0, 0.0, 4.539])
+    out = [Check(P, "open-loop poles", "(5.4), Fig 5.5", HOLDS if np.allclose(
+        np.sort(open_loop.real), expected, atol=1e-3) else INCONSISTENT,
+        [round(float(p.real), 3) for p in open_loop], "0, 0, +-4.539", "1/s")]
+    p_ctrl = registry.create("pendulum_controller", "p")
+    loop = feedback_loop(pendulum, p_ctrl, "force")
+    for k1 in (0.0, float(p_ctrl.parameter_vector()[p_ctrl.index("parameters", "k1")])):
+        sweep = GainSweep(loop, "controller.k2", {"controller.k1": k1})
+        locus = sweep.locus(np.linspace(0.0, 120.0, 241))
+        boundary = locus.boundaries[0] if locus.boundaries else float("nan")
+        quoted = k1 == 0.0
+        out.append(Check(P, f"P stability boundary of k2 with k1 = {k1}", "5.3.2",
+                         agree(boundary, 20.6) if quoted else HOLDS, boundary,
+                         20.6 if quoted else None, "N/rad",
+                         "the boundary the thesis quotes ((M+m) g, no cart gain)" if quoted else
+                         "with the cart gain the boundary moves to (M+m) g + k1 l + "
+                         "2 sqrt(k1 g M l); the thesis does not quote it"))
+    pd = registry.create("pendulum_controller", "pd")
+    laws = {"(5.43)": (163.1, 73.4, 298.15, 60.7), "(5.44)": (0.0, 0.0, 210.0, 10.5),
+            "(5.45)": (15.0, 5.0, 210.0, 105.0), "(5.46)": (80.0, 100.0, 550.0, 82.0)}
+    thesis_says = {"(5.43)": "underdamped, 2 s settling", "(5.44)": "cart drifts away",
+                   "(5.45)": "stable, slightly underdamped", "(5.46)": "stable"}
+    for eq, (k1, k3, k2, k4) in laws.items():
+        ss = fused_state_space(feedback_loop(pendulum, pd, "force", controller_parameters=dict(
+            k1=k1, k3=k3, k2=k2, k4=k4)))
+        verdict = classify(ss.A)
+        consistent = (verdict == "unstable") == (eq == "(5.44)")
+        out.append(Check(P, f"PD law {eq} closed loop", eq, HOLDS if consistent else INCONSISTENT,
+                         f"{verdict}; poles " + ", ".join(f"{p.real:.3f}{p.imag:+.3f}j"
+                                                          for p in ss.poles()),
+                         thesis_says[eq]))
+    return out
+
+
+# ------------------------------------------------------------------------------ TAGV (ch. 6)
+def tagv_checks(vehicle: Block, radius: float = 3.0, speed: float = 0.8,
+                gains=(5.0, 5.0)) -> list[Check]:
+    """(6.11)-(6.12)/(6.21)-(6.22) from the skid_dynamic equations, (6.13)-(6.19), (6.2), (6.26)."""
+    P = f"{vehicle.name}/{vehicle.level}"
+    if "omega_z" not in vehicle.names("states"):
+        return [Check(P, "energy coefficients of the vehicle", "(6.11)-(6.12)", NOT_APPLICABLE,
+                      "this level has no inertia (kinematic); use skid_dynamic")]
+    yaw = speed / radius
+    half = 0.5 * float(vehicle.parameter_vector()[vehicle.index("parameters", "B")])
+    op = {"speed": speed, "omega_z": yaw, "track_R.v": 1.02 * (speed + yaw * half),
+          "track_L.v": 0.98 * (speed - yaw * half)}
+    lateral = effort_coefficients(vehicle, None, "speed", {"track_R.f": "1", "track_L.f": "1"},
+                                  "track_R.v", at=op)
+    heading = effort_coefficients(vehicle, "heading", "omega_z",
+                                  {"track_R.f": "B/2", "track_L.f": "-B/2"}, "track_R.v", at=op)
+    k1, k2 = gain_relation(lateral), gain_relation(heading)
+    half_beta1, half_beta2 = lateral.value("beta") / 2, heading.value("beta") / 2
+    out = [
+        Check(P, "k1(lambda1): beta_1 from (3.12)", "(6.11), (6.21)", agree(half_beta1, 26.0),
+              half_beta1, 26.0, "kg", f"beta_1 = {formula(lateral.beta)}; k1 = "
+              f"{k1.numeric_formula()} (the small lambda term is the speed-dependent rolling "
+              "resistance the thesis neglects)"),
+        Check(P, "k2(lambda2): beta_2 from (3.13)", "(6.12), (6.22)", agree(half_beta2, 4.45),
+              half_beta2, 4.45, "kg.m2", f"beta_2 = {formula(heading.beta)} = "
+              f"{heading.value('beta'):.3f}: (6.12) gives Iz/2 = {half_beta2:.3f} lambda2^2; "
+              f"(6.22)'s 4.45 lambda2^2 is Iz itself, the 1/2 dropped", erratum=True),
+    ]
+    out += _tagv_sensitivity(P, vehicle, gains)
+    out.append(_cubic_check())
+    out.append(_hyper_surface_check())
+    return out
+
+
+def _tagv_sensitivity(P: str, vehicle: Block, gains) -> list[Check]:
+    """(6.13)-(6.19) from the path controller's yaw-rate law and the inverse kinematics."""
+    from models.design.symbolic import to_sympy
+    ctrl = registry.create("path_controller", "p")
+    kin = registry.create("inverse_kinematics", "differential")
+    syms: dict[str, sp.Symbol] = {}
+    u_law = to_sympy(ctrl.output[ctrl.index("outputs", "yaw_rate_cmd")], syms)[0]
+    w_R, w_L = to_sympy(kin.output, syms)
+    wR, wL = sp.symbols("omega_R omega_L", real=True)  # sprocket speeds (3.9)
+    n = syms["n"]
+    V_cmd, u_cmd = syms["speed_cmd"], syms["yaw_rate_cmd"]
+    solved = sp.solve([sp.Eq(w_R * n, wR), sp.Eq(w_L * n, wL)], [V_cmd, u_cmd], dict=True)[0]
+    F = u_law - solved[u_cmd]  # (6.13)
+    e_p, e_th, k1, k2 = (syms[s] for s in ("e_p", "e_theta", "k1", "k2"))
+    B, r = syms["B"], syms["r"]
+    vals = {B: float(kin.parameter_vector()[kin.index("parameters", "B")]),
+            r: float(kin.parameter_vector()[kin.index("parameters", "r")])}
+    out = []
+    for of, gain, eq, bound_eq in ((e_p, k1, "(6.14)", "(6.18)"), (e_th, k2, "(6.16)", "(6.19)")):
+        d = sp.simplify(-sp.diff(F, wR) / sp.diff(F, of))
+        printed = gain * B / r
+        lower = float((r / B).subs(vals))
+        g_val = gains[0] if gain == k1 else gains[1]
+        out.append(Check(P, f"d {of} / d omega_R(out)", eq, HOLDS if equal(d, printed)
+                         else INCONSISTENT, formula(d), sp.sstr(printed),
+                         note="the thesis prints the reciprocal d omega/d e"
+                         if equal(d, 1 / printed) else ""))
+        out.append(Check(P, f"gain bound on {gain} = {g_val}", bound_eq,
+                         INCONSISTENT, f"|d {of}/d omega| < 1 gives {gain} > r/B = {lower:.3f} "
+                         f"({'holds' if g_val > lower else 'violated'})",
+                         f"{gain} < B/r = {1 / lower:.1f} "
+                         f"({'holds' if g_val < 1 / lower else 'violated'})",
+                         note="neither the derived sensitivity nor the printed (6.14) gives "
+                              "k < B/r; both readings are evaluated"))
+    return out
+
+
+def _cubic_check() -> Check:
+    """(6.2): the printed 3 x 4 system vs the derived 4 x 4 boundary system of the cubic."""
+    x0, x2, y0, y2, t1, t2 = sp.symbols("x_0 x_2 y_0 y_2 theta_1 theta_2", real=True)
+    a = sp.symbols("a0:4")
+    x = sp.Symbol("x")
+    f = a[0] * x**3 + a[1] * x**2 + a[2] * x + a[3]  # (6.1)
+    conditions = [f.subs(x, x0) - y0, sp.diff(f, x).subs(x, x0) - sp.tan(t1),
+                  f.subs(x, x2) - y2, sp.diff(f, x).subs(x, x2) - sp.tan(t2)]
+    derived = sp.Matrix([[sp.diff(c, ai) for ai in a] for c in conditions])
+    x1 = sp.Symbol("x_1", real=True)
+    printed = sp.Matrix([[3 * x0**2, 2 * x0, 1, 0], [3 * x1**2, 2 * x1, 1, 0],
+                         [x0**3, x0**2, x0, 0]])
+    return Check("planner", "boundary system of the cubic recovery path", "(6.2)",
+                 INCONSISTENT, f"{derived.shape[0]}x{derived.shape[1]}, rank "
+                 f"{derived.rank()}, det = {sp.factor(derived.det())}",
+                 f"{printed.shape[0]}x{printed.shape[1]} with 4 right-hand sides, rank "
+                 f"{printed.rank()}: cannot determine 4 coefficients", erratum=True,
+                 note="position and slope at both ends: unique unless x0 = x2")
+
+
+def _hyper_surface_check() -> Check:
+    """(6.26): the hyper surface of the path controller is written in the errors."""
+    from models.design.symbolic import to_sympy
+    ctrl = registry.create("path_controller", "smc_hyper")
+    syms: dict[str, sp.Symbol] = {}
+    surface = to_sympy(ctrl.output[ctrl.index("outputs", "s")], syms)[0]
+    depends = sorted(str(s) for s in surface.free_symbols if str(s) in ctrl.names("inputs"))
+    return Check("path_controller/smc_hyper", "variables of the hyper surface", "(6.26)",
+                 INCONSISTENT, f"s = {sp.sstr(surface)} (in {', '.join(depends)})",
+                 "s = lambda1 x + x' + lambda2 theta + theta'", erratum=True,
+                 note="(6.26) writes the pose; the surfaces (6.3)-(6.4) are in the errors")

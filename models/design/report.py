@@ -1,0 +1,193 @@
+"""The design report: every check of :mod:`models.design.cases` for the given plant, as markdown
+and JSON, with plots (root locus of the proportional loop, phase portrait with the sliding
+surface), written to a folder.
+
+:func:`design_report` picks the thesis case from the plant block's name (``dc_motor``,
+``cart_pendulum``, ``tracked_vehicle``); the thesis's printed values are shown next to ours when
+the plant's parameters are the thesis's (the blocks' defaults), otherwise only the rules are
+evaluated and the quotations are dropped.
+"""
+from __future__ import annotations
+
+import json
+import pathlib
+from dataclasses import dataclass, field, replace
+from typing import Mapping
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+from models import registry  # noqa: E402
+from models.block import Block  # noqa: E402
+from models.design import cases  # noqa: E402
+from models.design.energy import EnergyCoefficients, energy_coefficients, gain_relation  # noqa: E402
+from models.design.linearize import feedback_loop  # noqa: E402
+from models.design.root_locus import GainSweep, plot_root_locus  # noqa: E402
+from models.errors import InputError  # noqa: E402
+
+
+@dataclass
+class DesignReport:
+    """Checks, energy relations and written files of one design run."""
+
+    plant: str
+    checks: list[cases.Check]
+    relations: list[dict] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+
+    def counts(self) -> dict[str, int]:
+        """Number of checks per verdict."""
+        out: dict[str, int] = {}
+        for c in self.checks:
+            out[c.verdict] = out.get(c.verdict, 0) + 1
+        return out
+
+    def errata(self) -> list[cases.Check]:
+        """The checks that show an item of PRODUCT.md section 6."""
+        return [c for c in self.checks if c.erratum]
+
+    def to_json(self) -> dict:
+        """JSON-ready report."""
+        return {"plant": self.plant, "counts": self.counts(), "relations": self.relations,
+                "checks": [c.describe() for c in self.checks], "files": self.files}
+
+    def markdown(self) -> str:
+        """The report as a markdown document."""
+        lines = [f"# Design report: {self.plant}", "",
+                 "Verdicts: " + ", ".join(f"{k}: {v}" for k, v in self.counts().items()), "",
+                 "## Energy relations (4.20)", ""]
+        for r in self.relations:
+            lines.append(f"- `{r['surface']}`: k = `{r['k(lambda)']}` = "
+                         f"`{r['k(lambda) numeric']}` (beta = `{r['beta']}`, Gamma = "
+                         f"`{r['Gamma']}`, alpha = `{r['alpha']}`, {r['normalisation']} "
+                         "normalisation)")
+        lines += ["", "## Checks", "", "| eq. | rule | verdict | derived | thesis | note |",
+                  "|---|---|---|---|---|---|"]
+        for c in self.checks:
+            d = c.describe()
+            cell = lambda v: "" if v is None else str(v).replace("|", "\\|")  # noqa: E731
+            lines.append(f"| {c.equation} | {cell(c.rule)} | **{c.verdict}** | "
+                         f"{cell(d['derived'])} {c.unit if d['derived'] is not None else ''} | "
+                         f"{cell(d['thesis'])} | {cell(c.note)} |")
+        if self.errata():
+            lines += ["", "## Errata of the thesis: thesis value vs derived value", ""]
+            for c in self.errata():
+                d = c.describe()
+                lines.append(f"- {c.equation} {c.rule}: thesis `{d['thesis']}` vs derived "
+                             f"`{d['derived']}` ({c.verdict})")
+        if self.files:
+            lines += ["", "## Files", ""] + [f"- {f}" for f in self.files]
+        return "\n".join(lines) + "\n"
+
+    def write(self, folder: str | pathlib.Path) -> list[str]:
+        """Write design_report.md and design_report.json into ``folder``."""
+        folder = pathlib.Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        md, js = folder / "design_report.md", folder / "design_report.json"
+        self.files += [str(md), str(js)]
+        md.write_text(self.markdown())
+        js.write_text(json.dumps(self.to_json(), indent=2, default=str))
+        return [str(md), str(js)]
+
+
+def _relation(coeffs: EnergyCoefficients) -> dict:
+    rel = gain_relation(coeffs).describe()
+    d = coeffs.describe()
+    return rel | {k: d[k]["formula"] for k in ("beta", "Gamma", "alpha")} | {
+        "normalisation": coeffs.normalisation}
+
+
+def _is_thesis_case(plant: Block, parameters: Mapping[str, float] | None) -> bool:
+    defaults = dict(zip(plant.names("parameters"), plant.parameter_vector()))
+    return all(abs(defaults[k] - v) <= 1e-12 * max(1.0, abs(v))
+               for k, v in (parameters or {}).items())
+
+
+def design_report(plant: Block, controller: Block | None = None,
+                  gains: Mapping[str, float] | None = None,
+                  parameters: Mapping[str, float] | None = None,
+                  folder: str | pathlib.Path | None = None) -> DesignReport:
+    """All design checks for ``plant`` (with its ``parameters``) and, where it has one, the
+    controller's gains (``gains`` override the defaults of the thesis case, e.g. lambda1,
+    lambda2, k3). Plots and report files go to ``folder`` when given."""
+    if parameters:
+        try:
+            plant = plant.with_values(parameters)
+        except KeyError as exc:
+            raise InputError(f"design report: {exc.args[0]}") from None
+    name = f"{plant.name}/{plant.level}"
+    if plant.name == "dc_motor":
+        fast = [s for s in plant.names("states") if s not in ("phi", "w")]
+        checks = cases.motor_checks(plant, registry.create("gearbox", "ideal"))
+        coeffs = [energy_coefficients(plant, "phi", "w", "pin.v", "damping", eliminate=fast)]
+    elif plant.name == "cart_pendulum":
+        checks = cases.pendulum_checks(plant, dict(gains or {}))
+        coeffs = [energy_coefficients(plant, "cart_position", "cart_speed", "force"),
+                  energy_coefficients(plant, "pendulum_angle", "pendulum_rate", "force")]
+    elif plant.name == "tracked_vehicle":
+        g = dict(gains or {})
+        checks = cases.tagv_checks(plant, gains=(g.get("k1", 5.0), g.get("k2", 5.0)))
+        coeffs = []
+    else:
+        raise InputError(f"design report: no design rules for block '{plant.name}'; the rules "
+                         "know dc_motor, cart_pendulum and tracked_vehicle")
+    if not _is_thesis_case(plant, parameters):
+        checks = [replace(c, thesis=None) for c in checks]
+    report = DesignReport(name, checks, [_relation(c) for c in coeffs])
+    if folder is not None:
+        folder = pathlib.Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        if plant.name == "cart_pendulum":
+            report.files.append(_pendulum_root_locus(plant, folder / "root_locus.png"))
+        for c, lam in zip(coeffs, _slopes(plant, gains)):
+            report.files.append(phase_portrait(c, lam, folder / f"phase_{c.coordinate}.png"))
+        report.write(folder)
+    return report
+
+
+def _slopes(plant: Block, gains: Mapping[str, float] | None) -> list[float]:
+    g = dict(gains or {})
+    if plant.name == "dc_motor":
+        return [g.get("lambda", 110.0)]
+    return [g.get("lambda1", 0.7), g.get("lambda2", 13.66)]
+
+
+def _pendulum_root_locus(plant: Block, path: pathlib.Path) -> str:
+    loop = feedback_loop(plant, registry.create("pendulum_controller", "p"), "force")
+    locus = GainSweep(loop, "controller.k2", {"controller.k1": 0.0}).locus(
+        np.linspace(0.0, 120.0, 241))
+    return plot_root_locus(locus, str(path), "P control of the pendulum: poles over k2 (k1 = 0)")
+
+
+def phase_portrait(coeffs: EnergyCoefficients, slope: float, path: str | pathlib.Path,
+                   starts=(-1.0, -0.5, 0.5, 1.0), stop: float | None = None) -> str:
+    """Phase portrait of beta e'' + Gamma e' + alpha e = -k sat(s/phi) |e| (the switched law in
+    error coordinates) with the surface s = lambda e + e' = 0, k = k(lambda) of (4.20)."""
+    beta, Gamma, alpha = (coeffs.value(n) for n in ("beta", "Gamma", "alpha"))
+    k = gain_relation(coeffs).k(slope)
+    phi = 1e-3 * slope
+
+    def rhs(_t, y):
+        e, de = y
+        s = slope * e + de
+        return [de, (-k * np.clip(s / phi, -1, 1) * abs(e) - Gamma * de - alpha * e) / beta]
+
+    stop = stop or 8.0 / slope
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for e0 in starts:
+        sol = solve_ivp(rhs, (0.0, stop), [e0, 0.0], max_step=stop / 2000, rtol=1e-6)
+        ax.plot(sol.y[0], sol.y[1], lw=1)
+    e = np.linspace(min(starts), max(starts), 2)
+    ax.plot(e, -slope * e, "k--", lw=1, label=f"s = 0 (lambda = {slope:g})")
+    ax.set_xlabel(f"error of {coeffs.coordinate}")
+    ax.set_ylabel("its rate")
+    ax.set_title(f"{coeffs.block}: switched law, k = {k:.4g}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
