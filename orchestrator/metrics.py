@@ -14,7 +14,9 @@ Definitions (stated so the numbers can be checked by hand):
 * chattering: total variation of the control signal per second, TV(u)/T, in units of u per s;
 * control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v);
 * fitted radius: least-squares circle through the (x, y) path over the final window (Kasa fit);
-* max_abs / final_value: max |y| and mean y over the final window.
+* max_abs / final_value: max |y| and mean y over the final window;
+* fraction_within: share of the final window with |y| <= band (e.g. time a sliding variable
+  spends inside its boundary layer).
 """
 from __future__ import annotations
 
@@ -142,3 +144,10 @@ def fitted_radius(t: np.ndarray, x: np.ndarray, y: np.ndarray,
     design = np.column_stack([2 * xs, 2 * ys, np.ones_like(xs)])
     (a, b, c), *_ = np.linalg.lstsq(design, xs**2 + ys**2, rcond=None)
     return float(np.sqrt(c + a**2 + b**2))
+
+
+def fraction_within(t: np.ndarray, y: np.ndarray, band: float,
+                    window: float | None = None) -> float:
+    """Share (0..1) of the samples of the final ``window`` s with |y| <= ``band``."""
+    mask = np.ones_like(t, dtype=bool) if window is None else _final(t, window)
+    return float(np.mean(np.abs(y[mask]) <= band))

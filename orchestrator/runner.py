@@ -66,6 +66,8 @@ def compute_metric(metric: Metric, result: Any) -> float:
         return M.energy(t, y, other)
     if kind == "max_abs":
         return M.max_abs(t, y, metric.window)
+    if kind == "fraction_within":
+        return M.fraction_within(t, y, metric.tolerance, metric.window)
     return M.final_value(t, y, metric.window)
 
 

@@ -157,7 +157,7 @@ class Metric(_Strict):
     name: str = Field(..., pattern=NAME)
     kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
                   "tracking_error_mm", "convergence_time", "chattering", "control_effort",
-                  "energy", "final_value", "max_abs", "fitted_radius"]
+                  "energy", "final_value", "max_abs", "fitted_radius", "fraction_within"]
     signal: str
     reference: float | None = None
     window: float | None = Field(None, gt=0, description="final stretch in s (region B)")

@@ -96,3 +96,11 @@ def test_fitted_radius_of_an_arc_and_windowed_amplitudes():
     assert metrics.max_abs(t, decaying) == pytest.approx(np.max(np.abs(decaying)))
     assert metrics.max_abs(t, decaying, window=2.0) < 1e-3
     assert metrics.final_value(t, 2 + decaying, window=2.0) == pytest.approx(2.0, abs=1e-3)
+
+
+def test_fraction_within_a_band():
+    t = np.linspace(0, 1, 1001)
+    y = np.sin(2 * np.pi * t)
+    # |sin| <= 0.5 for a third of the period
+    assert metrics.fraction_within(t, y, 0.5) == pytest.approx(1 / 3, abs=2e-3)
+    assert metrics.fraction_within(t, y, 2.0, window=0.2) == 1.0
