@@ -4,7 +4,8 @@ Every derived number comes from the blocks' equations (energy coefficients, limi
 sensitivities, closed-loop poles); the thesis's printed values are the quotations next to them.
 Verdicts: ``holds``, ``violated``, ``not applicable``, ``thesis value inconsistent`` (the
 thesis prints a value or formula our derivation does not reproduce). Checks marked ``erratum``
-are the items of PRODUCT.md section 6.
+are the items of PRODUCT.md section 6. ``kind`` tells a row that compares with the thesis's
+printed value (``thesis``) from a design rule evaluated at the given gains (``rule``).
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ class Check:
     unit: str = ""
     note: str = ""
     erratum: bool = False
+    kind: str = "thesis"  # "thesis": compares with the thesis's value; "rule": a design rule
 
     def describe(self) -> dict:
         """JSON-ready check (numbers rounded to 6 significant digits)."""
@@ -167,19 +169,21 @@ def _lyapunov_checks(plant: str, lya: lyapunov.LyapunovCheck, lam: float) -> lis
               HOLDS if lya.definiteness == "positive definite" else VIOLATED,
               f"{formula(lya.candidate)}: {lya.definiteness}", "positive definite",
               note="alpha = 0: V does not depend on the position, it bounds the speed only"
-              if lya.definiteness == "positive semi-definite" else ""),
+              if lya.definiteness == "positive semi-definite" else "", kind="rule"),
         Check(plant, f"V' < 0 in the reaching mode (x x' < 0) at lambda = {lam}", "(4.23)",
               HOLDS if lya.reaching_holds and lya.reaching_violations == 0 else VIOLATED,
               f"{formula(lya.reaching_derivative)}; {grid['reaching']}",
               "x'[(beta/m)(k-k_s)+alpha] - b x'^2, negative iff k > k_s",
               note=f"condition {formula(lya.reaching_condition)}; (4.23) as printed "
-                   f"{'matches' if lya.thesis_4_23_matches else 'misses the factor x'}"),
+                   f"{'matches' if lya.thesis_4_23_matches else 'misses the factor x'}",
+              kind="rule"),
         Check(plant, f"V' < 0 in the sliding mode at lambda = {lam}", "(4.26)",
               HOLDS if lya.sliding_holds and lya.sliding_violations == 0 else VIOLATED,
               f"{formula(lya.sliding_derivative)}; {grid['sliding']}",
               "-[(xi/m) b x'^2 - (k-k_s) x'^2/lambda], negative iff k > k_s",
               note=f"condition {formula(lya.sliding_condition)}; (4.26) as printed "
-                   f"{'matches' if lya.thesis_4_26_matches else 'has the (k - k_s) term with the opposite sign'}"),
+                   f"{'matches' if lya.thesis_4_26_matches else 'has the (k - k_s) term with the opposite sign'}",
+              kind="rule"),
     ]
 
 
@@ -200,7 +204,8 @@ def _drive_check(motor: Block, drive: Block, radius: float = 3.0, speed: float =
                  HOLDS if available["thrust"] >= needed else VIOLATED,
                  f"available {available['thrust']:.1f} N (K_T i = {available['motor_torque']:.3f}"
                  f" N m at {rated_current} A, / (n r)), required {needed:.1f} N", None, "N",
-                 f"required thrust from {how}; a violated check means an undersized drive")
+                 f"required thrust from {how}; a violated check means an undersized drive",
+                 kind="rule")
 
 
 # ------------------------------------------------------------------------- pendulum (ch. 5)
@@ -261,7 +266,7 @@ def _sensitivity_checks(P, model, k1_rel, k2_rel, g) -> list[Check]:
                      f"{'holds' if g['lambda1'] < lam1_max else 'violated'}"))
     out.append(Check(P, f"lambda1 = {g['lambda1']} within (5.18)", "(5.18)",
                      HOLDS if g["lambda1"] < lam1_max else VIOLATED, g["lambda1"], None, "1/s",
-                     f"ratio {g['lambda1'] / lam1_max:.3f} of the bound"))
+                     f"ratio {g['lambda1'] / lam1_max:.3f} of the bound", kind="rule"))
     lam1_of_k1 = sp.solve(sp.Eq(k1_rel.expr.subs(LAMBDA, l1), k["k1"]), l1)[0]
     bound_517 = sp.solve(sp.Eq(lam1_of_k1, bound_l1), k["k1"])[0]
     out.append(Check(P, "k1 bound", "(5.17)", HOLDS if equal(
@@ -328,7 +333,8 @@ def _pole_checks(pendulum: Block) -> list[Check]:
                          20.6 if quoted else None, "N/rad",
                          "the boundary the thesis quotes ((M+m) g, no cart gain)" if quoted else
                          "with the cart gain the boundary moves to (M+m) g + k1 l + "
-                         "2 sqrt(k1 g M l); the thesis does not quote it"))
+                         "2 sqrt(k1 g M l); the thesis does not quote it",
+                         kind="thesis" if quoted else "rule"))
     pd = registry.create("pendulum_controller", "pd")
     laws = {"(5.43)": (163.1, 73.4, 298.15, 60.7), "(5.44)": (0.0, 0.0, 210.0, 10.5),
             "(5.45)": (15.0, 5.0, 210.0, 105.0), "(5.46)": (80.0, 100.0, 550.0, 82.0)}

@@ -4,8 +4,8 @@ surface), written to a folder.
 
 :func:`design_report` picks the thesis case from the plant block's name (``dc_motor``,
 ``cart_pendulum``, ``tracked_vehicle``); the thesis's printed values are shown next to ours when
-the plant's parameters are the thesis's (the blocks' defaults), otherwise only the rules are
-evaluated and the quotations are dropped.
+the plant's parameters are the thesis's (the blocks' defaults); otherwise the rows that compare
+with the thesis become ``not applicable`` and only the design rules keep their verdicts.
 """
 from __future__ import annotations
 
@@ -102,8 +102,9 @@ def _relation(coeffs: EnergyCoefficients) -> dict:
 
 
 def _is_thesis_case(plant: Block, parameters: Mapping[str, float] | None) -> bool:
+    """True when ``parameters`` leave the block's defaults (the thesis's tables) unchanged."""
     defaults = dict(zip(plant.names("parameters"), plant.parameter_vector()))
-    return all(abs(defaults[k] - v) <= 1e-12 * max(1.0, abs(v))
+    return all(k in defaults and abs(defaults[k] - v) <= 1e-12 * max(1.0, abs(v))
                for k, v in (parameters or {}).items())
 
 
@@ -114,6 +115,7 @@ def design_report(plant: Block, controller: Block | None = None,
     """All design checks for ``plant`` (with its ``parameters``) and, where it has one, the
     controller's gains (``gains`` override the defaults of the thesis case, e.g. lambda1,
     lambda2, k3). Plots and report files go to ``folder`` when given."""
+    thesis_case = _is_thesis_case(plant, parameters)
     if parameters:
         try:
             plant = plant.with_values(parameters)
@@ -135,8 +137,10 @@ def design_report(plant: Block, controller: Block | None = None,
     else:
         raise InputError(f"design report: no design rules for block '{plant.name}'; the rules "
                          "know dc_motor, cart_pendulum and tracked_vehicle")
-    if not _is_thesis_case(plant, parameters):
-        checks = [replace(c, thesis=None) for c in checks]
+    if not thesis_case:  # the thesis's numbers belong to its parameters only
+        checks = [c if c.kind == "rule" else replace(
+            c, thesis=None, verdict=cases.NOT_APPLICABLE,
+            note=f"not the thesis's parameters; {c.note}") for c in checks]
     report = DesignReport(name, checks, [_relation(c) for c in coeffs])
     if folder is not None:
         folder = pathlib.Path(folder)
