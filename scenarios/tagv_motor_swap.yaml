@@ -47,4 +47,4 @@ plots:
   - {name: swap_current, title: "Right (outer) armature current (A)", y: [motor_R.pin.i]}
   - {name: swap_voltage, title: "Right armature voltage (V)", y: [loop_R.v]}
 notes:
-  - "The armature level's L_a = 1 mH is not in the thesis ('very small compared to R_a', 3.4); the swap shows that the thesis's first-order model (3.41) is adequate for the path (the tests hold the tracking errors of the two rows within 1 mm of each other) but not for the current waveform."
+  - "The armature level's L_a = 1 mH is not in the thesis ('very small compared to R_a', 3.4); the swap shows that the thesis's first-order model (3.41) is adequate for the path (the tests hold the tracking errors of the two rows within 0.1 mm of each other) but not for the current waveform."

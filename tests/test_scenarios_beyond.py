@@ -160,7 +160,8 @@ def test_controller_fmu_missing_is_an_input_error(tmp_path, capsys):
     missing = tmp_path / "nowhere" / "controller.fmu"
     assert run_cli("check", SCENARIOS / "tagv_controller_fmu.yaml", "--set",
                    f"components.controller.fmu={missing}") == 2
-    assert "controller" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "components.controller" in err and str(missing) in err
 
 
 # ------------------------------------------------------------------ robustness sweep
