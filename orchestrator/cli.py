@@ -22,6 +22,8 @@ COMMAND_MODULES = {
     "sweep": "orchestrator.commands.sweep",
     "export-ssp": "orchestrator.commands.export_ssp",
     "import-ssp": "orchestrator.commands.import_ssp",
+    "design": "orchestrator.commands.design",
+    "linearize": "orchestrator.commands.linearize",
 }
 
 
