@@ -353,7 +353,7 @@ def run(system, stop_time: float, *, step: float | None = None,
         record_interval: float | None = None, output_dir: str | None = None,
         loop_solver: str | None = "fixed_point", loop_tolerance: float = 1e-10,
         loop_max_iterations: int = 100, progress: bool | None = None,
-        metadata: dict[str, Any] | None = None) -> Result:
+        metadata: dict[str, Any] | None = None, fast: bool | None = None) -> Result:
     """Co-simulate ``system`` from 0 to ``stop_time`` s and return the recorded :class:`Result`.
 
     ``step`` is the communication step of components that give none; ``record`` the signals
@@ -361,6 +361,12 @@ def run(system, stop_time: float, *, step: float | None = None,
     fastest step); ``output_dir`` also writes CSV, binary and metadata files
     (:mod:`orchestrator.recording`). A failure raises :class:`SimulationFailure` whose
     ``result`` attribute holds the steps computed before it (files marked incomplete).
+
+    ``fast`` selects the stepping path: None (default) the compiled C loop of
+    :mod:`orchestrator.fastloop` when the system qualifies (FMI 2.0 CS FMUs only, zero-delay
+    zero-order-hold connections, no algebraic loop) and this Python reference loop otherwise;
+    True requires the C loop (InputError saying why when the system does not qualify); False
+    always the reference. Both give identical trajectories.
     """
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {ALGORITHMS}, got '{algorithm}'")
@@ -385,7 +391,14 @@ def run(system, stop_time: float, *, step: float | None = None,
         for comp in ex.comps.values():
             comp.initialize()
         sig = [(k, c, i) for k, c, i, _, _ in signals]
-        while True:
+        loop = _fast_loop(ex, sig, fast)
+        recorder.metadata["stepping"] = "fastloop (C)" if loop else "python reference"
+        finished = False
+        while loop is not None and not finished:
+            finished = _run_chunk(loop, recorder)
+            tick = loop.tick
+            bar.update(tb.seconds(tick) - bar.n)
+        while loop is None:
             ex.exchange(tick)
             if tick % plan_.record == 0:
                 recorder.write(tb.seconds(tick), ex.sample(sig, tick))
@@ -411,6 +424,40 @@ def run(system, stop_time: float, *, step: float | None = None,
         for comp in ex.comps.values():
             comp.terminate()
     return recorder.close(True, _wall(started))
+
+
+def _fast_loop(ex: _Exchange, signals: list[tuple[str, str, int]], fast: bool | None):
+    """The C stepping loop for this run, or None for the Python reference loop."""
+    if fast is False:
+        return None
+    from fmus.compile import CompileError
+    from orchestrator import fastloop
+    reason = fastloop.unsupported_reason(ex)
+    if reason is None:
+        try:
+            fastloop.library()
+        except (InputError, CompileError) as exc:  # no C compiler here
+            reason = f"the C loop cannot be compiled ({str(exc).splitlines()[0]})"
+    if reason is not None:
+        if fast:
+            raise InputError(f"system '{ex.system.name}': fast=True needs the compiled stepping "
+                             f"loop, but {reason}; run with fast=None or False")
+        return None
+    return fastloop.FastLoop(ex, signals)
+
+
+def _run_chunk(loop, recorder: Recorder) -> bool:
+    """One call into the C loop; its rows go to the recorder (also those before a failure).
+    True when the run reached its stop time."""
+    try:
+        rows, finished = loop.run_chunk()
+    except SimulationFailure as failure:
+        for row in failure.rows:
+            recorder.write(float(row[0]), row[1:].tolist())
+        raise
+    for row in rows:
+        recorder.write(float(row[0]), row[1:].tolist())
+    return finished
 
 
 def _wall(started: float) -> dict:

@@ -1,0 +1,66 @@
+"""Shared libraries compiled at run time from generated C source, cached by a hash of the source.
+
+Used by the fast FMU stepping loop (:mod:`orchestrator.fastloop`) and the JIT of the compiled
+co-simulation (:mod:`orchestrator.compiled`). The library goes to
+``<cache>/<name>-<hash>.so`` where ``<cache>`` is ``$SMCOSIM_BUILD_DIR``, else ``build/native``
+of the repository (a temporary folder when that is not writable). The hash covers the source,
+the compiler and its flags, so a changed source or compiler gives a new file; concurrent
+processes (sweep workers) compile into private names and rename atomically.
+
+Flags: ``-O2 -fPIC -shared -ffp-contract=off``: no fused multiply-add contraction, so the compiled
+arithmetic rounds exactly as the Python/CasADi reference paths do.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pathlib
+import subprocess
+import tempfile
+
+from fmus.compile import CompileError, c_compiler, shared_library_suffix
+
+FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
+
+
+def cache_dir() -> pathlib.Path:
+    """Folder of the cached libraries (created)."""
+    env = os.environ.get("SMCOSIM_BUILD_DIR")
+    folder = pathlib.Path(env) if env else pathlib.Path(__file__).resolve().parents[1] / \
+        "build" / "native"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.access(folder, os.W_OK):
+            return folder
+    except OSError:
+        pass
+    folder = pathlib.Path(tempfile.gettempdir()) / "smcosim-native"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def shared_library(name: str, source: str) -> pathlib.Path:
+    """Path of the shared library compiled from C ``source`` (compiled on first use)."""
+    compiler = c_compiler()
+    digest = hashlib.sha256("\0".join([source, compiler, *FLAGS]).encode()).hexdigest()[:16]
+    folder = cache_dir()
+    library = folder / f"{name}-{digest}{shared_library_suffix()}"
+    if library.is_file():
+        return library
+    fd, tmp_src = tempfile.mkstemp(prefix=f"{name}-", suffix=".c", dir=folder)
+    tmp_lib = tmp_src[:-2] + shared_library_suffix()
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(source)
+        command = [compiler, *FLAGS, tmp_src, "-o", tmp_lib, "-lm"]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise CompileError(f"compiling {name} failed:\n{' '.join(command)}\n"
+                               f"{done.stderr.strip()[-2000:]}")
+        os.replace(tmp_lib, library)
+        os.replace(tmp_src, library.with_suffix(".c"))  # kept next to it, for reading
+    finally:
+        for leftover in (tmp_src, tmp_lib):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+    return library
