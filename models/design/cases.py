@@ -21,7 +21,7 @@ from models.design import limits, lyapunov
 from models.design.energy import (LAMBDA, effort_coefficients, energy_coefficients,
                                   gain_relation)
 from models.design.linearize import feedback_loop, fused_state_space
-from models.design.root_locus import MARGINAL, GainSweep, classify
+from models.design.root_locus import GainSweep, classify
 from models.design.sensitivity import (equal, implicit_sensitivity, linear_law,
                                        same_up_to_sign, sliding_condition)
 from models.design.symbolic import formula, linear_model

@@ -8,7 +8,7 @@ fusion (one CasADi ODE, variables ``plant.<name>`` and ``controller.<name>``), a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import casadi as ca
 import numpy as np

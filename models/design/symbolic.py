@@ -104,13 +104,12 @@ class _Translator:
                 return sp.Integer(1 if op == ca.OP_OR else 0)
             if op in (ca.OP_AND, ca.OP_OR) and None not in known:
                 return sp.Integer(1 if op == ca.OP_AND else 0)
-            conds = [sp.Ne(d, 0) for d in deps]
             if op in _COMPARE:
                 cond = _COMPARE[op](*deps)
                 decided = self.truth(self.logical(cond))
                 return self.logical(cond) if decided is None else sp.Integer(int(decided))
-            return self.logical({ca.OP_AND: sp.And, ca.OP_OR: sp.Or,
-                                 ca.OP_NOT: sp.Not}[op](*conds))
+            return self.logical({ca.OP_AND: sp.And, ca.OP_OR: sp.Or, ca.OP_NOT: sp.Not}[op](
+                *[sp.Ne(d, 0) for d in deps]))
         if op == ca.OP_IF_ELSE_ZERO:
             known = self.truth(deps[0])
             if known is None:
