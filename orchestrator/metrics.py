@@ -15,6 +15,7 @@ Definitions (stated so the numbers can be checked by hand):
 * control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v);
 * fitted radius: least-squares circle through the (x, y) path over the final window (Kasa fit);
 * max_abs / final_value: max |y| and mean y over the final window;
+* max_deviation: max |y - reference| from a start time on (disturbance rejection);
 * fraction_within: share of the final window with |y| <= band (e.g. time a sliding variable
   spends inside its boundary layer).
 """
@@ -151,3 +152,9 @@ def fraction_within(t: np.ndarray, y: np.ndarray, band: float,
     """Share (0..1) of the samples of the final ``window`` s with |y| <= ``band``."""
     mask = np.ones_like(t, dtype=bool) if window is None else _final(t, window)
     return float(np.mean(np.abs(y[mask]) <= band))
+
+
+def max_deviation(t: np.ndarray, y: np.ndarray, reference: float, start: float = 0.0) -> float:
+    """max |y - reference| over t >= ``start`` s (e.g. the response to a load disturbance)."""
+    mask = t >= start
+    return float(np.max(np.abs(y[mask] - reference))) if mask.any() else float("nan")

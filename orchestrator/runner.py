@@ -22,12 +22,13 @@ import numpy as np
 
 from models.errors import SimulationFailure
 from orchestrator import metrics as M
-from orchestrator.build import build_system, recorded_signals
+from orchestrator.build import build_system, located, recorded_signals
 from orchestrator.compiled import CompiledSystem
 from orchestrator.plots import draw
 from orchestrator.recording import Recorder
 from orchestrator.report import CaseOutcome, evaluate_expectations, write_report
 from orchestrator.scenario import Metric, Scenario, SourceMap, cases
+from orchestrator.system import System
 
 
 def slug(text: str) -> str:
@@ -66,6 +67,8 @@ def compute_metric(metric: Metric, result: Any) -> float:
         return M.energy(t, y, other)
     if kind == "max_abs":
         return M.max_abs(t, y, metric.window)
+    if kind == "max_deviation":
+        return M.max_deviation(t, y, metric.reference or 0.0, metric.start)
     if kind == "fraction_within":
         return M.fraction_within(t, y, metric.tolerance, metric.window)
     return M.final_value(t, y, metric.window)
@@ -83,27 +86,15 @@ def _metrics_of(scenario: Scenario, result: Any) -> dict[str, float]:
 
 def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
              results_dir: pathlib.Path, label: str, progress: bool = True,
-             ) -> tuple[CaseOutcome, Any]:
-    """Build and run one case; returns its outcome and result (partial on failure)."""
-    system = build_system(scenario, sources, folder)
-    exp = scenario.experiment
+             system: System | None = None) -> tuple[CaseOutcome, Any]:
+    """Build (unless ``system`` is given) and run one case; returns its outcome and result
+    (partial on failure). An InputError met only while running names the experiment."""
+    system = system or build_system(scenario, sources, folder)
     started = time.perf_counter()
     error, result, complete = None, None, True
     try:
-        if exp.mode == "fused":
-            result = _run_fused(system, scenario, label)
-            _save(result, results_dir / slug(label), {"scenario": scenario.name, "case": label})
-        elif exp.mode == "compiled":
-            result = CompiledSystem(system, exp.step, exp.record_step).simulate(
-                exp.stop, exp.record_step, recorded_signals(scenario, system),
-                output_dir=str(results_dir / slug(label)),
-                metadata={"scenario": scenario.name, "case": label})
-        else:
-            result = system.run(exp.stop, algorithm=exp.master,
-                                record=recorded_signals(scenario, system),
-                                record_interval=exp.record_step,
-                                output_dir=str(results_dir / slug(label)), progress=progress,
-                                metadata={"scenario": scenario.name, "case": label})
+        with located(sources, ("experiment",)):
+            result = _run(system, scenario, results_dir, label, progress)
     except SimulationFailure as exc:
         error, complete = str(exc), False
         result = getattr(exc, "result", None)
@@ -113,6 +104,24 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
                        else "", values, complete, error, timing, wall), result
+
+
+def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: str,
+         progress: bool) -> Any:
+    """The case's result by its experiment's mode, written to ``results_dir``/<label>."""
+    exp = scenario.experiment
+    if exp.mode == "fused":
+        result = _run_fused(system, scenario, label)
+        _save(result, results_dir / slug(label), {"scenario": scenario.name, "case": label})
+        return result
+    if exp.mode == "compiled":
+        return CompiledSystem(system, exp.step, exp.record_step).simulate(
+            exp.stop, exp.record_step, recorded_signals(scenario, system),
+            output_dir=str(results_dir / slug(label)),
+            metadata={"scenario": scenario.name, "case": label})
+    return system.run(exp.stop, algorithm=exp.master, record=recorded_signals(scenario, system),
+                      record_interval=exp.record_step, output_dir=str(results_dir / slug(label)),
+                      progress=progress, metadata={"scenario": scenario.name, "case": label})
 
 
 def _run_fused(system: Any, scenario: Scenario, label: str) -> Any:
@@ -147,13 +156,17 @@ def _timing_rows(metadata: dict) -> list[dict]:
 
 def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                  out: pathlib.Path, progress: bool = True) -> bool:
-    """Run every case and write results, metrics.json, report.md and plots; True if complete."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Run every case and write results, metrics.json, report.md and plots; True if complete.
+    Every case is built (validated) before the first one runs."""
     outcomes: list[CaseOutcome] = []
     results: dict[tuple[str, str], Any] = {}
-    for row, col, case in cases(scenario):
+    built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
+             for row, col, case in cases(scenario)]
+    out.mkdir(parents=True, exist_ok=True)
+    for row, col, case, system in built:
         label = " / ".join(p for p in (row, col) if p) or scenario.name
-        outcome, result = run_case(case, sources, folder, out / "results", label, progress)
+        outcome, result = run_case(case, sources, folder, out / "results", label, progress,
+                                   system)
         outcome.row, outcome.column = row, col
         outcomes.append(outcome)
         if result is not None:

@@ -27,7 +27,7 @@ NAME = r"^[A-Za-z_][A-Za-z0-9_]*$"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Component(_Strict):
@@ -85,7 +85,8 @@ class Stimulus(_Strict):
 class Connection(_Strict):
     """``from``/``to`` ports ("component.port"), or ``connect`` two connectors pairwise."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True,
+                              allow_inf_nan=False)
     source: str | None = Field(None, alias="from")
     target: str | None = Field(None, alias="to")
     connect: list[str] | None = None
@@ -102,6 +103,9 @@ class Connection(_Strict):
                 raise ValueError("use either 'from'/'to' or 'connect', not both")
             if len(self.connect) != 2:
                 raise ValueError("'connect' takes exactly two connectors [a.flange, b.flange]")
+            if self.scale is not None or self.offset != 0.0:
+                raise ValueError("'scale' and 'offset' apply to 'from'/'to' port connections, "
+                                 "not to 'connect' (connectors join role by role)")
         elif not (self.source and self.target):
             raise ValueError("a connection needs 'from' and 'to' (or 'connect')")
         return self
@@ -157,10 +161,12 @@ class Metric(_Strict):
     name: str = Field(..., pattern=NAME)
     kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
                   "tracking_error_mm", "convergence_time", "chattering", "control_effort",
-                  "energy", "final_value", "max_abs", "fitted_radius", "fraction_within"]
+                  "energy", "final_value", "max_abs", "fitted_radius", "fraction_within",
+                  "max_deviation"]
     signal: str
     reference: float | None = None
     window: float | None = Field(None, gt=0, description="final stretch in s (region B)")
+    start: float = Field(0.0, ge=0, description="max_deviation: only from this time on (s)")
     tolerance: float = Field(0.02, gt=0, description="settling band, fraction of the step")
     radius: float | None = Field(None, gt=0, description="circle radius in m for "
                                                          "tracking_error_mm")
@@ -269,16 +275,55 @@ def _child(node: yaml.Node, key) -> tuple[yaml.Node, int] | None:
     return None
 
 
+#: the safe loader (libyaml's C parser when PyYAML has it: the same documents, faster)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: largest number of YAML nodes a scenario may expand to (aliases counted once per use)
+MAX_NODES = 200_000
+
+
+def _expanded_size(root: yaml.Node) -> int:
+    """Nodes of the document once every alias is expanded (memoised: linear in its size)."""
+    sizes: dict[int, int] = {}
+
+    def size(node: yaml.Node) -> int:
+        if id(node) not in sizes:
+            sizes[id(node)] = 0  # a recursive alias counts as empty while it is being sized
+            if isinstance(node, yaml.MappingNode):
+                total = 1 + sum(size(k) + size(v) for k, v in node.value)
+            elif isinstance(node, yaml.SequenceNode):
+                total = 1 + sum(size(v) for v in node.value)
+            else:
+                total = 1
+            sizes[id(node)] = min(total, MAX_NODES + 1)
+        return sizes[id(node)]
+
+    return size(root)
+
+
 def _read_yaml(path: pathlib.Path) -> tuple[dict, yaml.Node | None]:
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{path}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the scenario file ({exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") \
+            from None
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"{path}: line {line}: byte {raw[exc.start]:#04x} is not UTF-8 text; "
+                         f"a scenario is a UTF-8 YAML file") from None
+    try:
+        node = yaml.compose(text, Loader=_LOADER)
+        if node is not None and _expanded_size(node) > MAX_NODES:
+            raise InputError(f"{path}: line 1: the YAML expands to more than {MAX_NODES} "
+                             f"nodes (aliases repeated too often); a scenario is a small "
+                             f"mapping of scenario keys")
+        data = yaml.constructor.SafeConstructor().construct_document(node) if node else None
+    except RecursionError:
+        raise InputError(f"{path}: line 1: the YAML is nested too deeply to be a scenario") \
+            from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -382,21 +427,26 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
         node, i = node[key], j
 
 
-def _format_validation(exc: ValidationError, sources: SourceMap) -> str:
+def _format_validation(exc: ValidationError, sources: SourceMap, located: bool = True) -> str:
+    """The first five errors as 'file: line N: key 'a.b': problem' (without the file and
+    line when ``located`` is False: the data do not come from a file)."""
     parts = []
     for err in exc.errors()[:5]:
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         # pydantic puts union/literal branch names into loc; keep real keys only
         loc = tuple(p for p in loc if not (isinstance(p, str) and p in ("str", "float", "int")))
-        file, line = sources.locate(loc)
         key = ".".join(str(p) for p in loc) or "(top level)"
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key (not part of the scenario schema)"
         elif err["type"] == "missing":
             msg = "required key is missing"
-        where = f"{file}: line {line}" if line else file
-        parts.append(f"{where}: key '{key}': {msg}")
+        if located:
+            file, line = sources.locate(loc)
+            where = f"{file}: line {line}: " if line else f"{file}: "
+        else:
+            where = ""
+        parts.append(f"{where}key '{key}': {msg}")
     more = len(exc.errors()) - 5
     return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
 
@@ -412,13 +462,69 @@ def load_scenario(path: str | pathlib.Path, overrides: list[str] | None = None,
     sources = SourceMap()
     data = _load_raw(path, sources)
     for text in overrides or []:
-        segments, value = parse_override(text)
-        set_path(data, segments, value)
+        try:
+            segments, value = parse_override(text)
+            set_path(data, segments, value)
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         raise InputError(_format_validation(exc, sources)) from None
+    check_references(scenario, sources)
+    _check_cases(scenario, sources)
     return scenario, sources, path.resolve().parent
+
+
+def case_labels(scenario: Scenario) -> list[str]:
+    """Labels of the cases that run: 'row / column' (the scenario's name without a matrix)."""
+    return [" / ".join(p for p in (row, col) if p) or scenario.name
+            for row, col in _case_keys(scenario)]
+
+
+def _case_keys(scenario: Scenario) -> list[tuple[str, str]]:
+    if scenario.matrix is None:
+        return [("", "")]
+    skip = {tuple(p) for p in scenario.matrix.skip}
+    return [(row, col) for row in scenario.matrix.rows for col in scenario.matrix.columns
+            if (row, col) not in skip]
+
+
+def check_references(scenario: Scenario, sources: SourceMap) -> None:
+    """InputError naming file, line and key for a reference to a metric, case, row or column
+    the scenario does not define (expectations, the matrix's metric, skip and thesis)."""
+    metrics = [m.name for m in scenario.metrics]
+    labels = case_labels(scenario)
+    problems: list[tuple[tuple, str]] = []
+    for i, exp in enumerate(scenario.expectations):
+        if exp.metric not in metrics:
+            problems.append((("expectations", i, "metric"),
+                             f"no metric '{exp.metric}'; the metrics are {metrics}"))
+        for key in ("case", "less_than"):
+            label = getattr(exp, key)
+            if label is not None and label not in labels:
+                problems.append((("expectations", i, key),
+                                 f"no case '{label}'; the cases are {labels}"))
+    matrix = scenario.matrix
+    if matrix is not None:
+        rows, columns = list(matrix.rows), list(matrix.columns)
+        if matrix.metric is not None and matrix.metric not in metrics:
+            problems.append((("matrix", "metric"),
+                             f"no metric '{matrix.metric}'; the metrics are {metrics}"))
+        for i, pair in enumerate(matrix.skip):
+            if len(pair) != 2 or pair[0] not in rows or pair[1] not in columns:
+                problems.append((("matrix", "skip", i), f"{pair} is not a [row, column] pair "
+                                 f"of the matrix; rows {rows}, columns {columns}"))
+        for row, values in matrix.thesis.items():
+            bad = [c for c in values if c not in columns]
+            if row not in rows or bad:
+                problems.append((("matrix", "thesis", row), f"'{row}' {bad or ''} is not a "
+                                 f"row (column) of the matrix; rows {rows}, columns {columns}"))
+    if problems:
+        key, message = problems[0]
+        file, line = sources.locate(key)
+        where = f"{file}: line {line}" if line else file
+        raise InputError(f"{where}: key '{'.'.join(map(str, key))}': {message}")
 
 
 def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
@@ -429,8 +535,25 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise InputError(f"scenario {scenario.name}: a case override gives an invalid scenario: "
-                         + _format_validation(exc, SourceMap())) from None
+        raise InputError("a case override gives an invalid scenario: "
+                         + _format_validation(exc, SourceMap(), located=False)) from None
+
+
+def _check_cases(scenario: Scenario, sources: SourceMap) -> None:
+    """InputError at the matrix row (or column) whose overrides give an invalid case."""
+    if scenario.matrix is None:
+        return
+    rows, columns = scenario.matrix.rows, scenario.matrix.columns
+    for row, col in _case_keys(scenario):
+        try:
+            apply_overrides(scenario, {**rows[row], **columns[col]})
+        except InputError as exc:
+            key = ("matrix", "rows", row) if not columns[col] else ("matrix", "columns", col)
+            file, line = sources.locate(key)
+            where = f"{file}: line {line}" if line else file
+            label = " / ".join(p for p in (row, col) if p)
+            raise InputError(f"{where}: key '{'.'.join(key)}': case '{label}': {exc}") \
+                from None
 
 
 Case = tuple[str, str, Scenario]
@@ -440,16 +563,11 @@ def cases(scenario: Scenario) -> list[Case]:
     """(row, column, scenario) for every case of the matrix, or one case for a plain scenario."""
     if scenario.matrix is None:
         return [("", "", scenario)]
-    skip = {tuple(p) for p in scenario.matrix.skip}
-    out = []
-    for row, row_set in scenario.matrix.rows.items():
-        for col, col_set in scenario.matrix.columns.items():
-            if (row, col) in skip:
-                continue
-            out.append((row, col, apply_overrides(scenario, {**row_set, **col_set})))
-    return out
+    rows, columns = scenario.matrix.rows, scenario.matrix.columns
+    return [(row, col, apply_overrides(scenario, {**rows[row], **columns[col]}))
+            for row, col in _case_keys(scenario)]
 
 
 __all__ = ["Scenario", "Component", "Stimulus", "Connection", "Experiment", "Plot", "Metric",
            "Expectation", "Matrix", "SourceMap", "load_scenario", "apply_overrides", "cases",
-           "deep_merge", "parse_override", "set_path"]
+           "deep_merge", "parse_override", "set_path", "check_references", "case_labels"]

@@ -104,3 +104,12 @@ def test_fraction_within_a_band():
     # |sin| <= 0.5 for a third of the period
     assert metrics.fraction_within(t, y, 0.5) == pytest.approx(1 / 3, abs=2e-3)
     assert metrics.fraction_within(t, y, 2.0, window=0.2) == 1.0
+
+
+def test_max_deviation_after_a_start_time():
+    t = np.linspace(0, 2, 2001)
+    y = 1.0 + np.where(t > 1.0, 0.3 * np.exp(-(t - 1.0) * 5) * np.sin(20 * (t - 1.0)), 0.0)
+    y[:100] = 5.0  # the start transient is excluded
+    assert metrics.max_deviation(t, y, 1.0, start=0.5) == pytest.approx(
+        np.max(np.abs(y[t >= 0.5] - 1.0)))
+    assert metrics.max_deviation(t, y, 1.0, start=0.5) < 0.3

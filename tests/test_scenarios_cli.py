@@ -153,3 +153,34 @@ def test_a_failing_run_exits_1_and_keeps_its_partial_results(tmp_path, capsys):
     assert len(partial.time) > 0 and not partial.complete
     assert np.all(np.isfinite(partial["motor.flange.phi"]))
     assert "INCOMPLETE" in (out / "report.md").read_text()
+
+
+def test_mrac_is_more_sensitive_to_the_load_than_smc(tmp_path):
+    code, out, data = run(tmp_path, "motor_mrac")
+    assert code == 0 and all(e["passed"] for e in data["expectations"])
+    smc = case(data, "SMC lambda=110")["metrics"]["disturbance_deviation"]
+    mrac = case(data, "MRAC beta=20000")["metrics"]["disturbance_deviation"]
+    assert 0 < smc < mrac
+    # independent bound: a 0.2 N m step on a motor held by a stiff loop moves it by less than
+    # the free-running drift 0.2 N m / b * 0.2 s = 4 rad; both loops must resist it
+    assert mrac < 0.5
+
+
+def test_plants_of_4_7_smc_is_faster_and_robust_to_a(tmp_path):
+    code, out, data = run(tmp_path, "plants_4_7")
+    assert code == 0 and all(e["passed"] for e in data["expectations"]), data["expectations"]
+
+    def ts(label):
+        return case(data, label)["metrics"]["settling_time"]
+
+    # (4.28): changing a from 0.13 to 0.10 moves the SMC's settling time far less than P's
+    smc_change = abs(ts("2nd SMC lambda=13 / a=0.10") / ts("2nd SMC lambda=13 / a=0.13") - 1)
+    for k in (1, 2, 5):
+        p_change = abs(ts(f"2nd P k={k} / a=0.10") / ts(f"2nd P k={k} / a=0.13") - 1)
+        assert smc_change < p_change, k
+    # independent: the P loop 5.5 k/(a s^2 + s + 5.5 k) has damping 1/(2 sqrt(5.5 k a)); the
+    # controller sampled and held every 1 ms adds about 1 % of overshoot (0.4231 at 0.1 ms)
+    zeta = 1 / (2 * math.sqrt(5.5 * 5 * 0.13))
+    overshoot = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    assert case(data, "2nd P k=5 / a=0.13")["metrics"]["overshoot"] == pytest.approx(
+        overshoot, rel=2e-2)

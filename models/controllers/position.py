@@ -1,6 +1,7 @@
 """SISO position controllers of the motor study (thesis 4.8-4.9): ``position_controller``.
 
-All levels share one port interface:
+All levels share one port interface (units: options ``signal_unit`` = "rad" and
+``command_unit`` = "V" of every level; the abstract plants of 4.7 use "1" and "1"):
 
 * ``r`` (input, rad): reference shaft angle; ``y`` (rad), ``y_dot`` (rad/s): measured angle and
   speed;
@@ -37,23 +38,42 @@ from models.registry import register
 U_MAX_DEFAULT = 24.0  # V, the battery of Table 3.1 / 4.8
 
 
-def _ports(b: BlockBuilder, slope: float) -> dict[str, ca.SX]:
+def _per(a: str, b: str) -> str:
+    """Unit a/b written plainly ("V/rad"; "V" when b is dimensionless "1")."""
+    if b == "1":
+        return a
+    return f"1/{b}" if a == "1" else f"{a}/{b}"
+
+
+class _Units:
+    """Units of a SISO loop: measured signal and command (options of every level, so the same
+    laws serve the motor (rad -> V) and the abstract plants of 4.7 ("1" -> "1"))."""
+
+    def __init__(self, signal_unit: str, command_unit: str):
+        self.signal, self.command = signal_unit, command_unit
+        self.rate = _per(signal_unit, "s")
+        self.gain = _per(command_unit, signal_unit)
+        self.gain_s = _per(f"{command_unit}.s" if command_unit != "1" else "s", signal_unit)
+
+
+def _ports(b: BlockBuilder, slope: float, units: _Units) -> dict[str, ca.SX]:
     """Inputs, the tracking error and the monitoring surface shared by every level."""
-    s = {"r": b.input("r", "rad", 0.0, "reference shaft angle"),
-         "y": b.input("y", "rad", 0.0, "measured shaft angle"),
-         "y_dot": b.input("y_dot", "rad/s", 0.0, "measured shaft speed"),
+    s = {"r": b.input("r", units.signal, 0.0, "reference (shaft angle for the motor)"),
+         "y": b.input("y", units.signal, 0.0, "measured output (shaft angle)"),
+         "y_dot": b.input("y_dot", units.rate, 0.0, "measured output rate (shaft speed)"),
          "lambda": b.parameter("lambda", "1/s", slope, "sliding surface slope (4.29)", min=0.0),
-         "u_max": b.parameter("u_max", "V", U_MAX_DEFAULT,
-                              "voltage limit |u| <= u_max (24 V supply)", min=0.0)}
+         "u_max": b.parameter("u_max", units.command, U_MAX_DEFAULT,
+                              "command limit |u| <= u_max (24 V supply)", min=0.0)}
     s["e"] = s["r"] - s["y"]
     s["e_dot"] = -s["y_dot"]  # piecewise-constant reference
     s["surface"] = sliding_surface(s["lambda"], s["e"], s["e_dot"])
     return s
 
 
-def _outputs(b: BlockBuilder, s: dict[str, ca.SX], law: ca.SX) -> Block:
-    b.output("u", "V", clip(law, -s["u_max"], s["u_max"]), "armature voltage command")
-    b.output("s", "rad/s", s["surface"], "sliding surface lambda e + de/dt (4.29), e = r - y")
+def _outputs(b: BlockBuilder, s: dict[str, ca.SX], law: ca.SX, units: _Units) -> Block:
+    b.output("u", units.command, clip(law, -s["u_max"], s["u_max"]),
+             "command (armature voltage for the motor)")
+    b.output("s", units.rate, s["surface"], "sliding surface lambda e + de/dt (4.29), e = r - y")
     return b.build()
 
 
@@ -62,51 +82,57 @@ def _builder(level: str, description: str) -> BlockBuilder:
 
 
 @register("position_controller", "p")
-def p() -> Block:
+def p(signal_unit: str = "rad", command_unit: str = "V") -> Block:
     """Proportional control u = kp e."""
+    units = _Units(signal_unit, command_unit)
     b = _builder("p", "proportional position control u = kp (r - y)")
-    s = _ports(b, 110.0)
-    kp = b.parameter("kp", "V/rad", 17.16, "proportional gain (17.16 and 2.17 in 4.8.2)")
-    return _outputs(b, s, kp * s["e"])
+    s = _ports(b, 110.0, units)
+    kp = b.parameter("kp", units.gain, 17.16, "proportional gain (17.16 and 2.17 in 4.8.2)")
+    return _outputs(b, s, kp * s["e"], units)
 
 
 @register("position_controller", "pd")
-def pd() -> Block:
+def pd(signal_unit: str = "rad", command_unit: str = "V") -> Block:
     """Proportional-derivative control u = kp e + kd de/dt."""
+    units = _Units(signal_unit, command_unit)
     b = _builder("pd", "PD position control u = kp e + kd de/dt")
-    s = _ports(b, 110.0)
-    kp = b.parameter("kp", "V/rad", 22.0, "proportional gain (Ziegler-Nichols, 4.8.2)")
-    kd = b.parameter("kd", "V.s/rad", 0.04, "derivative gain (0.04 Ziegler-Nichols, 0.3 tuned)")
-    return _outputs(b, s, kp * s["e"] + kd * s["e_dot"])
+    s = _ports(b, 110.0, units)
+    kp = b.parameter("kp", units.gain, 22.0, "proportional gain (Ziegler-Nichols, 4.8.2)")
+    kd = b.parameter("kd", units.gain_s, 0.04,
+                     "derivative gain (0.04 Ziegler-Nichols, 0.3 tuned)")
+    return _outputs(b, s, kp * s["e"] + kd * s["e_dot"], units)
 
 
 @register("position_controller", "smc", default=True)
-def smc() -> Block:
+def smc(signal_unit: str = "rad", command_unit: str = "V") -> Block:
     """Sliding-mode control (4.29)-(4.30) with the boundary layer (6.20)."""
+    units = _Units(signal_unit, command_unit)
     b = _builder("smc", "sliding-mode position control (4.29)-(4.30), boundary layer (6.20)")
-    s = _ports(b, 110.0)
-    eta = b.parameter("eta", "V/rad", 218.9,
+    s = _ports(b, 110.0, units)
+    eta = b.parameter("eta", units.gain, 218.9,
                       "switching gain magnitude |k| (218.9 for lambda = 110 by (4.35))", min=0.0)
-    phi = b.parameter("phi", "rad/s", 0.0, "boundary layer half-width (6.20), 0 = relay",
+    phi = b.parameter("phi", units.rate, 0.0, "boundary layer half-width (6.20), 0 = relay",
                       min=0.0)
-    return _outputs(b, s, switched_term(eta, s["surface"], s["e"], phi))
+    return _outputs(b, s, switched_term(eta, s["surface"], s["e"], phi), units)
 
 
 @register("position_controller", "mrac")
-def mrac() -> Block:
+def mrac(signal_unit: str = "rad", command_unit: str = "V") -> Block:
     """Model reference adaptive control (4.51) with a second-order reference model."""
+    units = _Units(signal_unit, command_unit)
     b = _builder("mrac", "model reference adaptive position control (4.51)")
-    s = _ports(b, 110.0)
-    beta = b.parameter("beta", "V/rad3", 20000.0, "adaptation constant beta of (4.51)",
-                       min=0.0)
+    s = _ports(b, 110.0, units)
+    beta = b.parameter("beta", command_unit if signal_unit == "1"
+                       else _per(command_unit, f"{signal_unit}3"), 20000.0,
+                       "adaptation constant beta of (4.51)", min=0.0)
     w_m = b.parameter("w_m", "rad/s", 27.8, "natural frequency of the reference model",
                       min=0.0)
     zeta_m = b.parameter("zeta_m", "1", 1.0, "damping ratio of the reference model", min=0.0)
-    gain = b.state("K_c", "V/rad", 2.17, "adaptive gain K_c; start value = initial gain")
-    y_m = b.state("y_m", "rad", 0.0, "reference model output")
-    y_m_dot = b.state("y_m_dot", "rad/s", 0.0, "reference model output rate")
+    gain = b.state("K_c", units.gain, 2.17, "adaptive gain K_c; start value = initial gain")
+    y_m = b.state("y_m", units.signal, 0.0, "reference model output")
+    y_m_dot = b.state("y_m_dot", units.rate, 0.0, "reference model output rate")
     b.der(y_m, y_m_dot)
     b.der(y_m_dot, w_m**2 * (s["r"] - y_m) - 2 * zeta_m * w_m * y_m_dot)
     model_error_rate = y_m_dot - s["y_dot"]
     b.der(gain, beta * model_error_rate * s["e"])  # (4.51)
-    return _outputs(b, s, gain * s["e"])
+    return _outputs(b, s, gain * s["e"], units)
