@@ -18,6 +18,18 @@ one of ``c``'s communication points (every ``n_c`` ticks):
 This is the Jacobi/Gauss-Seidel master with zero-order hold and no algebraic loops, so both give
 the same trajectories (tested); transport delays, linear extrapolation, FMUs and algebraic loops
 need the general master.
+
+Speed: which components communicate and which sample at tick ``k`` depends only on ``k`` modulo
+the *period* ``L`` (the least common multiple of the communication steps, sample periods and
+record interval, in base ticks). The step is therefore specialised per phase ``k mod L`` (a
+sampled update that is not due is not evaluated at all), one period is the composition of the
+phase steps (runs of equal phases as a ``mapaccum``), and a chunk is a ``mapaccum`` of periods
+that returns only the recorded outputs at the record instants and the last accumulator. Parameter
+values are constants of these functions (structural ones, like a delay line's length, fold
+away); start values are not, so systems that differ only in them share the functions. With ``jit=True`` they are generated as C (CasADi code generation), compiled
+with the system C compiler (cached by a hash of the source, :mod:`orchestrator.native`) and
+loaded with ``casadi.external``; the arithmetic is the same, so the results equal those of the
+CasADi virtual machine (tested).
 """
 from __future__ import annotations
 
@@ -92,7 +104,8 @@ def _schedule(system) -> list[Node]:
 class CompiledSystem:
     """The whole system as one CasADi step function; :meth:`simulate` runs it."""
 
-    def __init__(self, system, step: float, record_interval: float | None = None):
+    def __init__(self, system, step: float, record_interval: float | None = None,
+                 jit: bool = False):
         specs = system.components
         bad = [n for n, s in specs.items() if not isinstance(s, BlockSpec)]
         if bad:
@@ -112,6 +125,7 @@ class CompiledSystem:
         self.h = tb.seconds(base)
         self.system, self.schedule = system, _schedule(system)
         self.order = list(specs)
+        self.jit = jit
         self.slots: dict[str, _Slot] = {}
         nx = nz = ny = 0
         for name in self.order:
@@ -134,21 +148,41 @@ class CompiledSystem:
                              for o in specs[n].block.names("outputs")]
         self.units = {f"{n}.{v.name}": v.unit for n in self.order
                       for v in specs[n].block.outputs}
-        self._step = self._build_step()
+        self._steps: dict[tuple, ca.Function] = {}  # by phase pattern
+        self._runners: dict[tuple, _Runner] = {}
 
-    def _build_step(self) -> ca.Function:
-        """acc = [k; x; z; y_held] -> (acc_next, y at tick k)."""
+    def _pattern(self, phase: int) -> tuple:
+        """Which components communicate and which sample at ticks ``k = phase (mod L)``."""
+        return tuple((phase % s.every == 0,
+                      s.sample_every > 0 and phase % s.every == 0 and phase % s.sample_every == 0)
+                     for s in self.slots.values())
+
+    def _phase_step(self, phase: int) -> ca.Function:
+        """The step at ticks ``k = phase (mod L)``: acc -> (acc_next, y at tick k)."""
+        pattern = self._pattern(phase)
+        if pattern not in self._steps:
+            self._steps[pattern] = self._build_step(pattern, f"step_{len(self._steps)}")
+        return self._steps[pattern]
+
+    def period(self, record_every: int) -> int:
+        """L: base ticks after which the schedule (and recording) repeats."""
+        return math.lcm(record_every, *(s.every for s in self.slots.values()),
+                        *(s.sample_every for s in self.slots.values() if s.sample_every))
+
+    def _build_step(self, pattern: tuple, label: str) -> ca.Function:
+        """acc = [k; x; z; y_held] -> (acc_next, y at tick k), for one phase ``pattern``
+        ((communicates, samples) per component); parameters are constants of the function."""
         k = ca.SX.sym("k")
         X, Z, YH = ca.SX.sym("x", self.nx), ca.SX.sym("z", self.nz), ca.SX.sym("y", self.ny)
         t = k * self.h
         feeds = {(c.target, c.target_port): c for c in self.system.connections}
         comp = {}
-        for name, slot in self.slots.items():
+        for (name, slot), (active, sampling) in zip(self.slots.items(), pattern):
             blk = slot.spec.block
-            active = ca.SX(1) if slot.every == 1 else (ca.fmod(k, slot.every) == 0)
             comp[name] = {"p": ca.DM(blk.parameter_vector()), "x": X[slot.x], "z": Z[slot.z],
-                          "u": [ca.SX(v.start) for v in blk.inputs], "active": active,
-                          "y": [YH[slot.y][j] for j in range(blk.output.numel())]}
+                           "u": [ca.SX(v.start) for v in blk.inputs], "active": active,
+                           "sampling": sampling,
+                           "y": [YH[slot.y][j] for j in range(blk.output.numel())]}
 
         def inputs_of(name: str) -> ca.SX:
             c = comp[name]
@@ -165,29 +199,25 @@ class CompiledSystem:
             blk = slot.spec.block
             u = inputs_of(name)
             if node[0] == "z":
-                at_sample = ca.logic_and(c["active"], ca.fmod(k, slot.sample_every) == 0)
-                c["z"] = ca.if_else(at_sample, blk.functions["update"](t, c["x"], c["z"], u,
-                                                                       c["p"]), c["z"])
-            else:
+                if c["sampling"]:
+                    c["z"] = blk.functions["update"](t, c["x"], c["z"], u, c["p"])
+            elif c["active"]:
                 j = blk.index("outputs", node[2])
-                fresh = blk.functions["output"](t, c["x"], c["z"], u, c["p"])[j]
-                c["y"][j] = ca.if_else(c["active"], fresh, c["y"][j]) if slot.every > 1 \
-                    else fresh
+                c["y"][j] = blk.functions["output"](t, c["x"], c["z"], u, c["p"])[j]
         x_next, z_new, y_new = [], [], []
         for name, slot in self.slots.items():
             blk, c = slot.spec.block, comp[name]
             x = c["x"]
-            if blk.x.numel():
-                xn = _rk4(blk.functions["ode"], t, x, c["z"], inputs_of(name), c["p"],
-                          slot.every * self.h, slot.spec.substeps)
-                x = ca.if_else(c["active"], xn, x) if slot.every > 1 else xn
+            if blk.x.numel() and c["active"]:
+                x = _rk4(blk.functions["ode"], t, x, c["z"], inputs_of(name), c["p"],
+                         slot.every * self.h, slot.spec.substeps)
             x_next.append(x)
             z_new.append(c["z"])
             y_new.extend(c["y"])
         cat = (lambda parts: ca.vertcat(*parts) if parts else ca.SX(0, 1))
         acc = ca.vertcat(k, X, Z, YH)
         acc_next = ca.vertcat(k + 1, cat(x_next), cat(z_new), cat(y_new))
-        return ca.Function("system_step", [acc], [acc_next, cat(y_new)])
+        return ca.Function(label, [acc], [acc_next, cat(y_new)])
 
     def initial_accumulator(self) -> np.ndarray:
         """[k = 0; start states; discrete start states; zero held outputs]."""
@@ -220,23 +250,19 @@ class CompiledSystem:
                              f"of any component")
         idx = [self.output_names.index(n) for n in names]
         meta = {"mode": "compiled co-simulation (one CasADi step function)",
-                "base_step": self.h, "system": self.system.describe()} | dict(metadata or {})
+                "base_step": self.h, "jit": self.jit,
+                "system": self.system.describe()} | dict(metadata or {})
         recorder = Recorder(names, [self.units.get(n) for n in names], output_dir, meta)
+        runner = self._runner(tuple(idx), every, chunk)
         acc = self.initial_accumulator()
-        chunk = max(every, chunk - chunk % every)
-        mapped = self._step.mapaccum("chunk", chunk)
-        done = 0
-        while done <= n_steps:
-            count = min(chunk, n_steps + 1 - done)
-            fn = mapped if count == chunk else self._step.mapaccum("rest", count)
-            acc_out, ys = fn(acc)
-            ys = np.asarray(ys)
-            keep = [j for j in range(count) if (done + j) % every == 0]
-            block = ys[np.ix_(idx, keep)].T if keep else np.zeros((0, len(idx)))
+        total, done = n_steps + 1, 0  # ticks 0 .. n_steps
+        while done < total:
+            count, acc, block = runner.advance(acc, done, total - done)
+            keep = list(range(-done % every, count, every))
             bad = ~np.isfinite(block)
             good = int(np.argwhere(bad)[0][0]) if bad.any() else len(keep)
-            for j in range(good):
-                recorder.write((done + keep[j]) * self.h, block[j])
+            for j, row in zip(keep[:good], block[:good].tolist()):
+                recorder.write((done + j) * self.h, row)
             if bad.any():
                 t_bad = (done + keep[good]) * self.h
                 signal = names[int(np.argwhere(bad[good])[0][0])]
@@ -245,9 +271,98 @@ class CompiledSystem:
                     component=signal.split(".")[0], time=t_bad, signal=signal)
                 failure.result = recorder.close(False, {"failure": str(failure)})
                 raise failure
-            acc = np.asarray(acc_out)[:, -1]  # mapaccum returns every accumulator
             done += count
         return recorder.close(True)
+
+    def _runner(self, idx: tuple[int, ...], every: int, chunk: int) -> "_Runner":
+        key = (idx, every, chunk)
+        if key not in self._runners:
+            self._runners[key] = _Runner(self, list(idx), every, chunk)
+        return self._runners[key]
+
+
+class _Runner:
+    """The functions that advance a compiled system, returning only the recorded outputs.
+
+    ``chunk``: ``M`` periods acc -> (acc after them, recorded rows at the record
+    instants); ``period``: one period; ``tick_<j>``: one tick at phase ``j`` with the recorded
+    outputs at that tick (for the last ticks that make no whole period). Evaluated through
+    CasADi buffers (no conversion of large matrices)."""
+
+    def __init__(self, cs: CompiledSystem, idx: list[int], every: int, chunk: int):
+        self.every, self.n_rec = every, len(idx)
+        self.L = cs.period(every)
+        self.M = max(1, chunk // self.L)
+        acc = ca.MX.sym("acc", 1 + cs.nx + cs.nz + cs.ny)
+        steps = [cs._phase_step(j) for j in range(self.L)]
+        state, rows, j = acc, [], 0
+        while j < self.L:  # runs of the same phase step, recorded columns selected
+            run = next((r for r in range(1, self.L - j) if steps[j + r] is not steps[j]),
+                       self.L - j)
+            if run == 1:
+                state, y = steps[j](state)
+            else:
+                states, y = steps[j].mapaccum(run)(state)
+                state = states[:, -1]
+            cols = [c for c in range(run) if (j + c) % every == 0]
+            if cols:
+                rows.append(y[idx, cols])
+            j += run
+        recorded = ca.horzcat(*rows) if rows else ca.MX(len(idx), 0)
+        period = ca.Function("smcosim_period", [acc], [state, recorded])
+        states, recorded = period.mapaccum(self.M)(acc)
+        functions = {"chunk": ca.Function("smcosim_chunk", [acc],
+                                          [states[:, -1], recorded]),
+                     "period": period}
+        for step in dict.fromkeys(steps):
+            a_next, y = step(acc)
+            functions[step.name()] = ca.Function(f"smcosim_{step.name()}", [acc],
+                                                 [a_next, y[idx]])
+        if cs.jit:
+            functions = _compiled(functions)
+        self.steps = [s.name() for s in steps]
+        self.functions = {name: _Buffered(f) for name, f in functions.items()}
+
+    def advance(self, acc: np.ndarray, done: int, remaining: int) -> tuple[int, np.ndarray, np.ndarray]:
+        """(ticks advanced, accumulator after them, recorded rows (instant x signal))."""
+        if remaining >= self.M * self.L:
+            name, count = "chunk", self.M * self.L
+        elif remaining >= self.L:
+            name, count = "period", self.L
+        else:
+            name, count = self.steps[done % self.L], 1
+        acc, recorded = self.functions[name](acc)
+        rows = recorded.reshape(-1, self.n_rec)  # column-major (signal x instant) -> rows
+        if count == 1 and done % self.every:
+            rows = rows[:0]
+        return count, acc, rows
+
+
+class _Buffered:
+    """A CasADi function evaluated in place on NumPy arrays (``Function.buffer``)."""
+
+    def __init__(self, function: ca.Function):
+        self.function = function
+        self.buffer, self.trigger = function.buffer()
+        self.out = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, array in enumerate(self.out):
+            self.buffer.set_res(i, memoryview(array))
+
+    def __call__(self, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        acc = np.ascontiguousarray(acc, float)
+        self.buffer.set_arg(0, memoryview(acc))
+        self.trigger()
+        return self.out[0].copy(), self.out[1].copy()
+
+
+def _compiled(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """The same functions as C: generated together, compiled once (cached), loaded back."""
+    from orchestrator import native
+    generator = ca.CodeGenerator("smcosim_compiled.c", {"with_header": False})
+    for f in functions.values():
+        generator.add(f)
+    library = native.shared_library("smcosim_compiled", generator.dump())
+    return {name: ca.external(f.name(), str(library)) for name, f in functions.items()}
 
 
 def _rk4(f: ca.Function, t, x, z, u, p, h: float, substeps: int) -> ca.SX:

@@ -7,7 +7,8 @@ of the repository (a temporary folder when that is not writable). The hash cover
 the compiler and its flags, so a changed source or compiler gives a new file; concurrent
 processes (sweep workers) compile into private names and rename atomically.
 
-Flags: ``-O2 -fPIC -shared -ffp-contract=off``: no fused multiply-add contraction, so the compiled
+Flags: ``-O3 -fPIC -shared -ffp-contract=off`` (and no semantic interposition, so helper
+functions inline): no fused multiply-add contraction, so the compiled
 arithmetic rounds exactly as the Python/CasADi reference paths do.
 """
 from __future__ import annotations
@@ -20,7 +21,8 @@ import tempfile
 
 from fmus.compile import CompileError, c_compiler, shared_library_suffix
 
-FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
+FLAGS = ("-O3", "-fPIC", "-shared", "-fno-semantic-interposition", "-ffp-contract=off",
+         "-fno-math-errno")
 
 
 def cache_dir() -> pathlib.Path:
