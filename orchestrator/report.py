@@ -27,6 +27,7 @@ class CaseOutcome:
     error: str | None = None
     timing: list[dict] = field(default_factory=list)
     wall_time: float = 0.0
+    coupling: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -144,10 +145,12 @@ def discussion(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
                 notes.append(f"{col or 'Ranking'}: best to worst by |error| we find "
                              f"{' < '.join(ours_order)}; this is {verdict} the thesis "
                              f"({' < '.join(thesis_order)}).")
-    failed = [o for o in outcomes if not o.complete]
-    for o in failed:
-        notes.append(f"Case {o.label} did not complete: {o.error}. Its numbers cover the part "
-                     f"that ran.")
+    for o in outcomes:
+        if not o.complete:
+            notes.append(f"Case {o.label} did not complete: {o.error}. Its numbers cover the "
+                         f"part that ran.")
+        elif o.error:
+            notes.append(f"Case {o.label}: {o.error}.")
     return notes + list(scenario.notes)
 
 
@@ -160,7 +163,8 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
     data = {
         "scenario": scenario.name, "complete": complete, "metadata": metadata,
         "cases": [{"row": o.row, "column": o.column, "label": o.label, "metrics": o.metrics,
-                   "complete": o.complete, "error": o.error, "wall_time_s": o.wall_time}
+                   "complete": o.complete, "error": o.error, "wall_time_s": o.wall_time,
+                   "coupling_error": o.coupling}
                   for o in outcomes],
         "expectations": [{"metric": r.expectation.metric, "case": r.case, "value": r.value,
                           "passed": r.passed, "reason": r.reason,
@@ -202,6 +206,15 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
     if plots:
         lines += ["## Figures", ""]
         lines += [f"![{p.stem}]({os.path.relpath(p, folder)})" for p in plots] + [""]
+    coupled = [o for o in outcomes if o.coupling]
+    if coupled:
+        lines += ["## Coupling error against the monolithic (fused) reference", "",
+                  "| case | signal | max abs error | max error / range |", "|---|---|---|---|"]
+        for o in coupled:
+            for name, err in o.coupling.items():
+                lines.append(f"| {o.label} | {name} | {err['max_abs']:.3g} | "
+                             f"{err['relative']:.3g} |")
+        lines.append("")
     timing = next((o.timing for o in outcomes if o.timing), [])
     if timing:
         lines += ["## Interface timing (effective, per connection)", "",

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from models.errors import SimulationFailure
+from models.errors import InputError, SimulationFailure
 from orchestrator import metrics as M
 from orchestrator.build import build_system, located, recorded_signals
 from orchestrator.compiled import CompiledSystem
@@ -100,10 +100,43 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         result = getattr(exc, "result", None)
     wall = time.perf_counter() - started
     values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
+    coupling = {}
+    if complete and scenario.experiment.coupling_reference != "none" and result is not None:
+        try:
+            coupling = coupling_error(system, scenario, result)
+            values["coupling_error"] = max((e["relative"] for e in coupling.values()),
+                                           default=0.0)
+        except (InputError, SimulationFailure) as exc:  # the run itself is fine: say so
+            error = f"no coupling error: {exc}"
     row_col = label.split(" / ", 1) + [""]
     timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
-                       else "", values, complete, error, timing, wall), result
+                       else "", values, complete, error, timing, wall, coupling), result
+
+
+def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, dict[str, float]]:
+    """Max |run - fused reference| per recorded output signal, absolute and per signal range.
+
+    The reference is the same system fused into one continuous CasADi ODE (orchestrator/
+    fusion.py), integrated by CVODES or by fine RK4 (10 sub-steps per record interval); the
+    difference is the error the sampled coupling at communication points introduces.
+    """
+    exp = scenario.experiment
+    fused = system.fuse()
+    names = [n for n in result.names if n in fused.output_names]
+    method = "cvodes" if exp.coupling_reference == "fused_cvodes" else "rk4"
+    try:
+        ref = fused.simulate(exp.stop, exp.record_step or exp.step, signals=names, method=method)
+    except RuntimeError as exc:
+        raise SimulationFailure(f"the fused reference failed ({method}): "
+                                f"{str(exc).splitlines()[-1]}") from None
+    n = min(len(ref.time), len(result.time))
+    out = {}
+    for name in names:
+        diff = np.abs(np.asarray(result[name])[:n] - np.asarray(ref[name])[:n])
+        span = float(np.ptp(ref[name][:n])) or 1.0
+        out[name] = {"max_abs": float(np.max(diff)), "relative": float(np.max(diff) / span)}
+    return out
 
 
 def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: str,

@@ -124,6 +124,9 @@ class Experiment(_Strict):
                              "systems, fast); fused: one continuous CasADi ODE integrated by "
                              "CVODES (the monolithic reference)")
     record_step: float | None = Field(None, gt=0)
+    coupling_reference: Literal["none", "fused_cvodes", "fused_rk4"] = Field(
+        "none", description="also run the monolithic fused model (all-symbolic systems) and "
+                            "report the coupling error of the run against it")
 
     @model_validator(mode="after")
     def _order(self) -> "Experiment":
@@ -351,18 +354,21 @@ def deep_merge(base: dict, override: dict) -> dict:
 
 def _load_raw(path: pathlib.Path, sources: SourceMap, chain: tuple = ()) -> dict:
     path = path.resolve()
-    if path in chain:
-        raise InputError(f"{path}: 'extends' forms a cycle: "
-                         + " -> ".join(str(p) for p in chain + (path,)))
     data, node = _read_yaml(path)
     base_name = data.pop("extends", None)
     if base_name is None:
         sources.add(str(path), node)
         return data
-    if not isinstance(base_name, str):
-        raise InputError(f"{path}: line {sources_line(node, 'extends')}: key 'extends' must be "
-                         f"a file name (string), got {base_name!r}")
-    base = _load_raw(path.parent / base_name, sources, chain + (path,))
+    where = f"{path}: line {sources_line(node, 'extends')}: key 'extends'"
+    if not isinstance(base_name, str) or not base_name:
+        raise InputError(f"{where} must be a file name (string), got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path == path or base_path in chain:
+        raise InputError(f"{where}: '{base_name}' forms a cycle: "
+                         + " -> ".join(str(p) for p in chain + (path, base_path)))
+    if not base_path.is_file():
+        raise InputError(f"{where}: the base scenario '{base_name}' ({base_path}) is not a file")
+    base = _load_raw(base_path, sources, chain + (path,))
     sources.add(str(path), node)
     return deep_merge(base, data)
 
@@ -406,7 +412,7 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
                 raise InputError(f"{label} {'.'.join(segments)}: '{segments[i]}' is not a valid "
                                  f"index of a list of {len(node)} items") from None
             if last:
-                node[idx] = value
+                node[idx] = copy.deepcopy(value)
                 return
             node, i = node[idx], i + 1
             continue
@@ -422,7 +428,7 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
             if j < len(segments):
                 node[key] = {}
         if j == len(segments):
-            node[key] = value
+            node[key] = copy.deepcopy(value)  # never share a value between cases
             return
         node, i = node[key], j
 
@@ -511,15 +517,12 @@ def check_references(scenario: Scenario, sources: SourceMap) -> None:
         if matrix.metric is not None and matrix.metric not in metrics:
             problems.append((("matrix", "metric"),
                              f"no metric '{matrix.metric}'; the metrics are {metrics}"))
+        # skip pairs and thesis values naming rows/columns that --set removed are annotations
+        # and simply do not apply; a malformed pair is an error
         for i, pair in enumerate(matrix.skip):
-            if len(pair) != 2 or pair[0] not in rows or pair[1] not in columns:
+            if len(pair) != 2:
                 problems.append((("matrix", "skip", i), f"{pair} is not a [row, column] pair "
                                  f"of the matrix; rows {rows}, columns {columns}"))
-        for row, values in matrix.thesis.items():
-            bad = [c for c in values if c not in columns]
-            if row not in rows or bad:
-                problems.append((("matrix", "thesis", row), f"'{row}' {bad or ''} is not a "
-                                 f"row (column) of the matrix; rows {rows}, columns {columns}"))
     if problems:
         key, message = problems[0]
         file, line = sources.locate(key)

@@ -150,3 +150,22 @@ def test_matrix_expands_rows_times_columns_minus_skipped(tmp_path):
     assert set(expanded) == {("light", "short"), ("light", "long"), ("heavy", "long")}
     assert expanded["heavy", "long"].components["motor"].parameters["J"] == 1e-3
     assert expanded["light", "short"].experiment.stop == 0.5
+
+
+def test_a_column_override_never_leaks_into_other_cases(tmp_path):
+    """A row sets a whole map; one column changes one key of it: the others keep the row's map."""
+    path = write(tmp_path, "leak.yaml", BASE + textwrap.dedent("""\
+        matrix:
+          rows:
+            light: {components.motor.parameters: {J: 1.0e-4, b: 0.01}}
+          columns:
+            first: {}
+            changed: {components.motor.parameters.b: 0.5}
+            last: {}
+        """))
+    scenario, _, _ = load_scenario(path)
+    expanded = {c: s.components["motor"].parameters for _, c, s in cases(scenario)}
+    assert expanded["changed"] == {"J": 1e-4, "b": 0.5}
+    assert expanded["first"] == expanded["last"] == {"J": 1e-4, "b": 0.01}
+    assert scenario.matrix.rows["light"] == {"components.motor.parameters": {"J": 1e-4,
+                                                                             "b": 0.01}}

@@ -141,7 +141,7 @@ def test_a_failing_run_exits_1_and_keeps_its_partial_results(tmp_path, capsys):
     # a negative inertia makes the motor unstable: values overflow within the run
     code, out, data = run(tmp_path, "motor_step", "experiment.stop=0.5",
                           "components.motor.parameters.J=-1e-6",
-                          "matrix.rows={\"SMC\": {}}")
+                          "matrix.rows={\"SMC\": {}}", "expectations=[]")
     assert code == 1
     assert data["complete"] is False
     failed = data["cases"][0]
@@ -184,3 +184,18 @@ def test_plants_of_4_7_smc_is_faster_and_robust_to_a(tmp_path):
     overshoot = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     assert case(data, "2nd P k=5 / a=0.13")["metrics"]["overshoot"] == pytest.approx(
         overshoot, rel=2e-2)
+
+
+def test_coupling_error_is_reported_and_first_order_in_the_step(tmp_path):
+    rows = 'matrix.rows={"PD": {components.controller.level: pd, components.controller.parameters: {kp: 22.0, kd: 0.3, u_max: 1000.0}}}'
+    errors = []
+    for step in (1e-3, 1e-4):
+        code, out, data = run(tmp_path / str(step), "motor_step", "experiment.stop=0.3",
+                              f"experiment.step={step}", "experiment.record_step=0.001",
+                              "experiment.coupling_reference=fused_cvodes", rows,
+                              "expectations=[]")
+        assert code == 0
+        errors.append(case(data, "PD")["coupling_error"]["motor.flange.phi"]["max_abs"])
+        assert "Coupling error against the monolithic" in (out / "report.md").read_text()
+    # zero-order hold coupling is first order: ten times smaller step, about ten times less error
+    assert 5 < errors[0] / errors[1] < 20, errors
