@@ -109,7 +109,7 @@ def test_terrain_loop_is_converged_in_the_step(terrain, tmp_path):
     """skid_dynamic is stiff; the compiled 1 ms RK4 loop agrees with 0.5 ms steps."""
     _, coarse = terrain
     fine = run_terrain(tmp_path, "experiment.step=0.0005",
-                       "matrix.rows={grass 0.67: {stimuli.terrain.final: 0.67}}")
+                       "matrix.rows={grass 0.67: {stimuli.terrain.final: 0.67}}", "expectations=[]")
     a, b = coarse["grass 0.67"], fine["grass 0.67"]
     assert b["tracking_error_mm"] == pytest.approx(a["tracking_error_mm"], abs=1.0)
     assert b["outer_thrust_N"] == pytest.approx(a["outer_thrust_N"], abs=1.0)
