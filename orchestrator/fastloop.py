@@ -400,11 +400,13 @@ class FastLoop:
         """The tick the next call starts at."""
         return int(self.loop.tick)
 
-    def run_chunk(self, max_rows: int = CHUNK_ROWS) -> tuple[np.ndarray, bool]:
-        """Run until ``max_rows`` rows are recorded or the stop time; (rows, finished).
+    def run_chunk(self, max_rows: int | None = None) -> tuple[np.ndarray, bool]:
+        """Run until ``max_rows`` (default :data:`CHUNK_ROWS`) rows are recorded or the stop
+        time; (rows, finished).
 
         ``rows[:, 0]`` is the time in s, then the recorded signals. A failure raises
         :class:`SimulationFailure` with ``rows`` (those recorded before it) attached."""
+        max_rows = max_rows or CHUNK_ROWS
         rows = np.empty((max_rows, self.n_rec + 1))
         n = ctypes.c_int64(0)
         code = library().fastloop_run(ctypes.byref(self.loop), max_rows,

@@ -42,6 +42,8 @@ from orchestrator.timing import TimeBase, derive_tick
 
 ALGORITHMS = ("gauss_seidel", "jacobi")
 LOOP_SOLVERS = ("fixed_point", "newton", None)
+#: most ticks a run may count (integer ticks stay exact in a float64 far below 2**53)
+MAX_TICKS = 1e15
 
 
 @dataclass
@@ -95,6 +97,11 @@ def plan(system, stop_time: float, step: float | None = None,
     seconds["record interval"] = record_interval
     seconds["stop time"] = stop_time
     tb = TimeBase(system.tick if system.tick is not None else derive_tick(seconds))
+    for label, value in seconds.items():
+        if value / tb.tick > MAX_TICKS:
+            raise InputError(f"{label} = {value!r} s is {value / tb.tick:.3g} ticks of the time "
+                             f"base {tb.tick!r} s, more than a run can count ({MAX_TICKS:.0e}); "
+                             f"use a shorter stop time or coarser steps")
     steps = {name: tb.ticks(f"communication step of '{name}'",
                             seconds[f"communication step of '{name}'"])
              for name in system.components}
@@ -391,6 +398,7 @@ def run(system, stop_time: float, *, step: float | None = None,
         for comp in ex.comps.values():
             comp.initialize()
         sig = [(k, c, i) for k, c, i, _, _ in signals]
+        stepping = wallclock.perf_counter()  # after loading and initialising the components
         loop = _fast_loop(ex, sig, fast)
         recorder.metadata["stepping"] = "fastloop (C)" if loop else "python reference"
         finished = False
@@ -411,6 +419,7 @@ def run(system, stop_time: float, *, step: float | None = None,
             if tick % 4096 == 0:
                 for h in ex.history.values():
                     h.trim(min(ex.time.values()))
+        stepping = wallclock.perf_counter() - stepping
     except (SimulationFailure, KeyboardInterrupt) as exc:
         failure = exc if isinstance(exc, SimulationFailure) else SimulationFailure(
             f"interrupted at t = {tb.seconds(tick)} s", time=tb.seconds(tick))
@@ -423,7 +432,7 @@ def run(system, stop_time: float, *, step: float | None = None,
         bar.close()
         for comp in ex.comps.values():
             comp.terminate()
-    return recorder.close(True, _wall(started))
+    return recorder.close(True, _wall(started) | {"stepping_wall_time": stepping})
 
 
 def _fast_loop(ex: _Exchange, signals: list[tuple[str, str, int]], fast: bool | None):
