@@ -181,7 +181,8 @@ class FusedSystem:
         return Result(np.array(times), {n: data[:, j] for j, n in enumerate(names)},
                       {n: self.units.get(n) for n in names},
                       metadata={"reference": f"fused CasADi model, {method}", "rtol": rtol,
-                                "atol": atol, "substeps": substeps})
+                                "atol": atol, "substeps": substeps,
+                                "final_state": x.tolist(), "final_discrete_state": z.tolist()})
 
     def _rk4(self, h: float, substeps: int) -> ca.Function:
         """x(t0 + h) from (x, [t0, z, u, p]) by classical RK4 sub-steps."""

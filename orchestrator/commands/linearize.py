@@ -4,7 +4,9 @@ The scenario's components (symbolic blocks only) are fused into one CasADi model
 (:func:`orchestrator.fusion.fuse`) and linearised by CasADi Jacobians at the start values
 (``--at equilibrium``): when the start point is not an equilibrium (a pendulum released at
 -0.1 rad), the nearest one is found by least squares on der(x) = 0 from the start values, and
-the residual |der(x)| is reported. ``--root-locus PARAM --range a:b``
+the residual |der(x)| is reported; ``--at time [--time T]`` linearises along the trajectory, at
+the state the fused model (fixed-step RK4, the scenario's step) reaches at T s (default: the
+scenario's stop time), e.g. a vehicle in steady turning. ``--root-locus PARAM --range a:b``
 sweeps one parameter ("component.parameter"), reports the stability boundaries and plots the
 locus. Writes linearization.json (and root_locus.png) to ``--out``.
 """
@@ -17,12 +19,13 @@ import pathlib
 import numpy as np
 from scipy.optimize import least_squares
 
-from models.design.linearize import fused_state_space
+from models.design.linearize import StateSpace, fused_state_space
 from models.design.root_locus import GainSweep, classify, plot_root_locus
 from models.errors import InputError
 from orchestrator.build import build_system
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
 from orchestrator.fusion import fuse
+from orchestrator.scenario import cases
 
 HELP = "linearise the composed system: A, B, C, D, poles, damping, root locus over a gain"
 
@@ -30,8 +33,13 @@ HELP = "linearise the composed system: A, B, C, D, poles, damping, root locus ov
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the command."""
     add_scenario_arguments(parser)
-    parser.add_argument("--at", default="equilibrium", choices=["equilibrium"],
-                        help="operating point: the start values (an equilibrium)")
+    parser.add_argument("--at", default="equilibrium", choices=["equilibrium", "time"],
+                        help="operating point: the (nearest) equilibrium, or the state reached "
+                             "at --time")
+    parser.add_argument("--time", type=float, default=None,
+                        help="with --at time: the instant in s (default: the stop time)")
+    parser.add_argument("--case", help="a case of the scenario's matrix (\"row / column\"); "
+                                       "default: the scenario without matrix overrides")
     parser.add_argument("--root-locus", metavar="PARAM",
                         help="parameter to sweep, e.g. controller.k2")
     parser.add_argument("--range", metavar="A:B", help="sweep range of --root-locus")
@@ -60,15 +68,47 @@ def equilibrium(fused, tol: float = 1e-9) -> tuple[np.ndarray, float]:
     return x, float(np.max(np.abs(rate(x)), initial=0.0))
 
 
+def select_case(scenario, label: str | None):
+    """The scenario of one matrix case by label, or the scenario itself when ``label`` is None."""
+    if label is None:
+        return scenario
+    found = {" / ".join(p for p in (r, c) if p): s for r, c, s in cases(scenario)}
+    if label not in found:
+        raise InputError(f"--case '{label}': no such case; the cases are {list(found)}")
+    return found[label]
+
+
+def _along_trajectory(fused, scenario, at_time: float | None):
+    """State space at the state reached at ``at_time`` s; residual = |der(x)| there."""
+    exp = scenario.experiment
+    t = exp.stop if at_time is None else at_time
+    if not t > 0:
+        raise InputError(f"--time must be > 0 s, got {t}")
+    ref = fused.simulate(t, exp.step, method="rk4", substeps=1, signals=[])
+    x = np.array(ref.metadata["final_state"])
+    z = np.array(ref.metadata["final_discrete_state"])
+    A, B, C, D = fused.linearize(x=x, z=z, t=t)
+    rate = np.array(fused.f(t, x, z, fused.u0, fused.p0).full()).ravel()
+    ss = StateSpace(A, B, C, D, tuple(fused.state_names), tuple(fused.input_names),
+                    tuple(fused.output_names))
+    return ss, float(np.max(np.abs(rate), initial=0.0))
+
+
 def run(args: argparse.Namespace) -> int:
     """Linearise, print the poles, optionally sweep a gain."""
+    if args.time is not None and args.at != "time":
+        raise InputError("--time goes with --at time")
     if args.range and not args.root_locus:
         raise InputError("--range needs --root-locus PARAM")
     sweep_range = _range(args.range) if args.root_locus else None
     scenario, sources, folder = load_from_args(args)
+    scenario = select_case(scenario, args.case)
     fused = fuse(build_system(scenario, sources, folder))
-    x_eq, residual = equilibrium(fused)
-    ss = fused_state_space(fused, at=dict(zip(fused.state_names, x_eq)))
+    if args.at == "time":
+        ss, residual = _along_trajectory(fused, scenario, args.time)
+    else:
+        x_eq, residual = equilibrium(fused)
+        ss = fused_state_space(fused, at=dict(zip(fused.state_names, x_eq)))
     out = pathlib.Path(args.out or pathlib.Path("build") / "linearize" / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     result = ss.describe() | {"equilibrium_residual": residual, "verdict": classify(ss.A),

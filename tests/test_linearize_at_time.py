@@ -1,0 +1,47 @@
+"""`smcosim linearize --at time`: the Jacobian along the trajectory, checked independently."""
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from orchestrator.build import build_system
+from orchestrator.cli import main
+from orchestrator.fusion import fuse
+from orchestrator.scenario import cases, load_scenario
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+P_ONLY = ['matrix.rows={"P": {components.controller.level: p}}', "expectations=[]",
+          "components.pendulum.start.pendulum_angle=-0.4"]
+
+
+def test_linearisation_at_a_time_matches_finite_differences_at_that_state(tmp_path):
+    args = ["linearize", str(ROOT / "scenarios" / "pendulum.yaml"), "--at", "time", "--time",
+            "0.3", "--case", "P / nonlinear", "--out", str(tmp_path)]
+    for s in P_ONLY:
+        args += ["--set", s]
+    assert main(args) == 0
+    A = np.array(json.loads((tmp_path / "linearization.json").read_text())["A"])
+    # independent: integrate the fused ODE with scipy to t = 0.3 s, differentiate numerically
+    scenario, sources, folder = load_scenario(ROOT / "scenarios" / "pendulum.yaml", P_ONLY)
+    _, _, case = cases(scenario)[0]
+    fused = fuse(build_system(case, sources, folder))
+
+    def rate(t, x):
+        return np.array(fused.f(t, x, fused.z0, fused.u0, fused.p0).full()).ravel()
+
+    x_t = solve_ivp(rate, (0.0, 0.3), fused.x0, rtol=1e-12, atol=1e-12).y[:, -1]
+    eps = 1e-6
+    numeric = np.column_stack([(rate(0.3, x_t + eps * e) - rate(0.3, x_t - eps * e)) / (2 * eps)
+                               for e in np.eye(len(x_t))])
+    assert np.allclose(A, numeric, atol=1e-4)
+    # the nonlinear pendulum away from upright: not the Jacobian at the start state
+    A0 = fused.linearize()[0]
+    assert np.max(np.abs(A - A0)) > 0.1
+
+
+def test_time_option_needs_at_time(capsys):
+    assert main(["linearize", str(ROOT / "scenarios" / "pendulum.yaml"), "--time", "1"]) == 2
+    assert "--time goes with --at time" in capsys.readouterr().err
