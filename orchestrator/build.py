@@ -1,8 +1,9 @@
 """From a validated scenario to a :class:`~orchestrator.system.System` (the scenario's meaning).
 
 Every error raised while resolving names (unknown block, level, parameter, port, unit mismatch,
-bad timing) is re-raised as an :class:`InputError` that names the scenario file, the line and the
-key path where the offending item is written.
+bad timing, a run mode the system does not allow) is re-raised as an :class:`InputError` that
+names the scenario file, the line and the key path where the offending item is written, so
+``smcosim check`` finds every problem ``smcosim run`` would meet before it starts.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pathlib
 from typing import Iterator
 
 from models.errors import InputError
+from models.units import UnitError
 from orchestrator.scenario import Scenario, SourceMap
 from orchestrator.stimuli import stimulus_block
 from orchestrator.system import System, split_address
@@ -21,7 +23,7 @@ def located(sources: SourceMap, path: tuple) -> Iterator[None]:
     """Prefix InputErrors raised inside with the file, line and key path of ``path``."""
     try:
         yield
-    except InputError as exc:
+    except (InputError, UnitError) as exc:
         file, line = sources.locate(path)
         where = f"{file}: line {line}" if line else file
         key = ".".join(str(p) for p in path)
@@ -39,9 +41,15 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
         with located(sources, ("components", name)):
             step = comp.step or exp.step
             if comp.block is not None:
-                system.add_block(name, comp.block, comp.level, parameters=comp.parameters,
-                                 start=comp.start, step=step, options=comp.options,
-                                 solver=comp.solver, substeps=comp.substeps)
+                try:
+                    system.add_block(name, comp.block, comp.level, parameters=comp.parameters,
+                                     start=comp.start, step=step, options=comp.options,
+                                     solver=comp.solver, substeps=comp.substeps)
+                except TypeError as exc:  # options the level's factory does not take
+                    if not comp.options:
+                        raise
+                    raise InputError(f"options {comp.options} do not fit block {comp.block}"
+                                     f"/{comp.level or 'default'}: {exc}") from None
             else:
                 fmu = pathlib.Path(comp.fmu)
                 fmu = fmu if fmu.is_absolute() else folder / fmu
@@ -53,6 +61,8 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
     for i, con in enumerate(scenario.connections):
         with located(sources, ("connections", i)):
             hold = "zoh" if con.extrapolation == "hold" else "linear"
+            _check_ends(system, [con.source, con.target] if con.connect is None
+                        else con.connect)
             if con.connect is not None:
                 system.connect(con.connect[0], con.connect[1], delay=con.delay, hold=hold)
             else:
@@ -60,7 +70,35 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
                                scale=1.0 if con.scale is None else con.scale,
                                offset=con.offset)
     _check_signals(scenario, system, sources)
+    check_mode(scenario, system, sources)
     return system
+
+
+def _check_ends(system: System, ends: list[str]) -> None:
+    """InputError naming the end of a connection that is neither a port nor a connector."""
+    for address in ends:
+        comp, name = split_address(address)
+        spec = system.component(comp)
+        if name not in spec.input_index and name not in spec.output_index \
+                and spec.connector(name) is None:
+            spec.port(name)  # raises, listing the ports
+
+
+def check_mode(scenario: Scenario, system: System, sources: SourceMap) -> None:
+    """InputError (at ``experiment``) unless the run's timing fits one integer time base and
+    the experiment's mode can run this system (compiled/fused: symbolic blocks only, no
+    delays or algebraic loops)."""
+    from orchestrator.compiled import CompiledSystem
+    from orchestrator.master import plan
+
+    exp = scenario.experiment
+    with located(sources, ("experiment",)):
+        plan(system, exp.stop, exp.step, exp.record_step)
+    with located(sources, ("experiment", "mode")):
+        if exp.mode == "compiled":
+            CompiledSystem(system, exp.step, exp.record_step)
+        elif exp.mode == "fused":
+            system.fuse()
 
 
 def signal_exists(system: System, address: str) -> None:
