@@ -41,6 +41,7 @@ import numpy as np
 
 from models.errors import InputError, SimulationFailure
 from orchestrator.components import BlockSpec
+from orchestrator.integration import rk4
 from orchestrator.recording import Recorder
 from orchestrator.result import Result
 from orchestrator.timing import TimeBase, derive_tick
@@ -209,7 +210,7 @@ class CompiledSystem:
             blk, c = slot.spec.block, comp[name]
             x = c["x"]
             if blk.x.numel() and c["active"]:
-                x = _rk4(blk.functions["ode"], t, x, c["z"], inputs_of(name), c["p"],
+                x = rk4(blk.functions["ode"], t, x, c["z"], inputs_of(name), c["p"],
                          slot.every * self.h, slot.spec.substeps)
             x_next.append(x)
             z_new.append(c["z"])
@@ -363,16 +364,3 @@ def _compiled(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
         generator.add(f)
     library = native.shared_library("smcosim_compiled", generator.dump())
     return {name: ca.external(f.name(), str(library)) for name, f in functions.items()}
-
-
-def _rk4(f: ca.Function, t, x, z, u, p, h: float, substeps: int) -> ca.SX:
-    """``substeps`` classical RK4 steps of dx/dt = f(t, x, z, u, p) over ``h`` s, u held."""
-    dt = h / substeps
-    for i in range(substeps):
-        ti = t + i * dt
-        k1 = f(ti, x, z, u, p)
-        k2 = f(ti + dt / 2, x + dt / 2 * k1, z, u, p)
-        k3 = f(ti + dt / 2, x + dt / 2 * k2, z, u, p)
-        k4 = f(ti + dt, x + dt * k3, z, u, p)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
