@@ -1,0 +1,58 @@
+"""Shared helpers of the benchmarks: timing, the lag block of the FMU chain, machine facts."""
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import pathlib
+import platform
+import subprocess
+import time
+from typing import Callable
+
+from models.block import Block, BlockBuilder
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+BUILD = ROOT / "build" / "bench"
+
+
+def timed(fn: Callable, *args, **kwargs) -> tuple[float, object]:
+    """(wall time in s, result) of one call."""
+    started = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return time.perf_counter() - started, out
+
+
+def lag_block(tau: float = 0.05) -> Block:
+    """First-order lag T dy/dt = u - y (input held at its start value 1 when unconnected)."""
+    b = BlockBuilder("lag", "first_order", "first-order lag T dy/dt = u - y")
+    x = b.state("x", "1", 0.0, "lag state")
+    u = b.input("u", "1", 1.0, "input")
+    T = b.parameter("T", "s", tau, "time constant")
+    b.der(x, (u - x) / T)
+    b.output("y", "1", x, "output")
+    return b.build()
+
+
+def machine() -> dict:
+    """CPU, cores, OS, compiler and the versions of the tools compared."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout
+        cc = cc.splitlines()[0]
+    except (OSError, IndexError):
+        cc = "unknown"
+    versions = {"python": platform.python_version()}
+    for dist in ("smcosim", "casadi", "fmpy", "numpy", "libcosimpy", "ecospy"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = "not installed"
+    return {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(), "cc": cc,
+            "load_average": list(os.getloadavg()), "versions": versions}

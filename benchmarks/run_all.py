@@ -1,0 +1,105 @@
+"""`make bench`: every benchmark in one process run; writes benchmarks/results.{json,md}.
+
+Prints ratios (ours / peer) and absolute numbers. Timing only - correctness of the fast paths
+is tested in tests/test_fast_paths.py; the trajectory checks here are reported, not asserted.
+"""
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+import time
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from benchmarks import export, fmu_chain, sweep, tagv_circle  # noqa: E402
+from benchmarks.common import machine  # noqa: E402
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def markdown(results: dict) -> str:
+    lines = ["# Benchmarks (`make bench`)", "",
+             f"Measured {results['date']} on {results['machine']['cpu']} "
+             f"({results['machine']['cores']} cores, shared with other work: load average "
+             f"{', '.join(f'{x:.2f}' for x in results['machine']['load_average'])}), "
+             f"{results['machine']['os']}, {results['machine']['cc']}.", "",
+             "Versions: " + ", ".join(f"{k} {v}" for k, v in
+                                      results['machine']['versions'].items()), ""]
+    c = results["fmu_chain"]
+    lines += ["## 1. Chain of 6 exported lag FMUs, 1 ms, 20 000 steps", "",
+              "| master | us per FMU step | ours (fast, Jacobi) / this |", "|---|---|---|"]
+    rows = [("ours: C loop, Jacobi", "ours_us_per_fmu_step"),
+            ("ours: C loop, Gauss-Seidel", "ours_gauss_seidel_us_per_fmu_step"),
+            ("ours: Python reference, Jacobi", "ours_reference_us_per_fmu_step"),
+            ("ours: Python reference, Gauss-Seidel",
+             "ours_reference_gauss_seidel_us_per_fmu_step"),
+            ("libcosimpy (fixed step)", "libcosim_us_per_fmu_step"),
+            ("ecospy (fixed step)", "ecos_us_per_fmu_step"),
+            ("plain FMPy loop", "fmpy_loop_us_per_fmu_step")]
+    for label, key in rows:
+        if key in c:
+            lines.append(f"| {label} | {c[key]:.3f} | {c['ours_us_per_fmu_step'] / c[key]:.3f} |")
+    lines += ["", f"C loop vs reference: identical trajectories = {c['fast_equals_reference']}; "
+              f"vs libcosim: identical = {c.get('libcosim_identical')}, max difference "
+              f"{_fmt(c.get('libcosim_max_difference'))}; vs ecospy: max difference "
+              f"{_fmt(c.get('ecos_max_difference'))}; vs the FMPy loop: max difference "
+              f"{_fmt(c.get('fmpy_loop_max_difference'))}.", ""]
+    t = results["tagv_circle"]
+    lines += ["## 2. TAGV circle (scenarios/tagv_circle.yaml), 25 s at 1 ms", "",
+              "| variant | real-time factor |", "|---|---|"]
+    for key, label in (("realtime_factor_fmu", "all FMUs, master (C loop)"),
+                       ("realtime_factor_fmu_reference",
+                        f"all FMUs, master (Python reference, {t['reference_stop_s']} s)"),
+                       ("realtime_factor_symbolic",
+                        f"all symbolic, master ({t['reference_stop_s']} s)"),
+                       ("realtime_factor_compiled", "compiled, CasADi virtual machine"),
+                       ("realtime_factor_fused", "compiled + JIT (fused C function)"),
+                       ("realtime_factor_fused_cvodes", "fused continuous model, CVODES")):
+        if key in t:
+            lines.append(f"| {label} | {t[key]:.1f} |")
+    lines += ["", f"Fused JIT: {t['wall_ms_fused']:.1f} ms for 25 s (one-off compile "
+              f"{t['jit_compile_s']:.2f} s, cached in build/native).", ""]
+    s = results["sweep"]
+    lines += ["## 3. Sweep of tagv_table_6_1.yaml, 64 points", "",
+              f"Reduced: {s['reduction']}, {s['stop_s']} s each.", "",
+              "| workers | wall time (s) | points done |", "|---|---|---|",
+              f"| 1 | {s['wall_s_1_worker']:.2f} | {s['points_done_1']} |",
+              f"| 2 | {s['wall_s_2_workers']:.2f} | {s['points_done_2']} |", "",
+              f"Throughput ratio 2 / 1 workers: {s['speedup_2_workers']:.2f} (load average "
+              f"before: {', '.join(f'{x:.2f}' for x in s['load_average_before'])}).", ""]
+    e = results["export"]
+    lines += ["## 4. FMU export time per block (codegen + compile + package)", "",
+              f"{e['blocks']} blocks, median {e['median_s']:.2f} s, max {e['max_s']:.2f} s.", "",
+              "| block | s |", "|---|---|"]
+    lines += [f"| {k} | {v:.2f} |" for k, v in e["per_block_s"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    results = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
+    for name, module in (("fmu_chain", fmu_chain), ("tagv_circle", tagv_circle),
+                         ("sweep", sweep), ("export", export)):
+        started = time.perf_counter()
+        results[name] = module.run()
+        print(f"{name} ({time.perf_counter() - started:.0f} s):",
+              json.dumps(results[name], indent=1, default=str), flush=True)
+    c = results["fmu_chain"]
+    print(f"fmu_chain: ours / libcosim = {c.get('ratio_ours_to_libcosim', float('nan')):.3f}, "
+          f"ours / ecos = {c.get('ratio_ours_to_ecos', float('nan')):.3f}, "
+          f"ours / fmpy loop = {c['ratio_ours_to_fmpy_loop']:.3f}")
+    print(f"tagv_circle: fused real-time factor {results['tagv_circle']['realtime_factor_fused']:.0f}"
+          f", FMU real-time factor {results['tagv_circle']['realtime_factor_fmu']:.0f}")
+    print(f"sweep: 2 workers speed-up {results['sweep']['speedup_2_workers']:.2f}")
+    (HERE / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
+    (HERE / "results.md").write_text(markdown(results))
+
+
+if __name__ == "__main__":
+    main()
