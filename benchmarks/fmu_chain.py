@@ -9,6 +9,8 @@ vs libcosim at every step.
 """
 from __future__ import annotations
 
+import pathlib
+import shutil
 import time
 
 import numpy as np
@@ -70,12 +72,20 @@ def libcosim(path: str) -> tuple[float, np.ndarray]:
 
 
 def ecos(path: str) -> tuple[float, np.ndarray]:
+    """ecospy 0.7.2 shares one FMU component between instances of one FMU file (its model
+    cache is keyed by path, see tests/test_fmu_peers.py), so each instance gets its own copy."""
     from ecospy import EcosSimulation, EcosSimulationStructure
+
+    copies = []
+    for k in range(N_FMU):
+        copy = pathlib.Path(path).with_name(f"lag{k}.fmu")
+        shutil.copyfile(path, copy)
+        copies.append(str(copy))
 
     def structure():
         st = EcosSimulationStructure()
         for k in range(N_FMU):
-            st.add_model(f"lag{k}", path)
+            st.add_model(f"lag{k}", copies[k])
         for k in range(N_FMU - 1):
             st.make_real_connection(f"lag{k}::y", f"lag{k + 1}::u")
         return st

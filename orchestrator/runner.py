@@ -8,13 +8,15 @@ Layout of the output folder ``DIR``::
     DIR/plots/<plot>[_<column>].png                figures (cases of a column overlaid)
 
 A case that fails keeps what it computed (marked incomplete); the other cases still run, the
-report is written, and :func:`run_scenario` returns False so the CLI exits with code 1.
+report is written, and :func:`run_scenario` returns False so the CLI exits with code 1. After
+Ctrl-C or SIGTERM no further case runs; the report covers the cases run so far.
 """
 from __future__ import annotations
 
 import math
 import pathlib
 import re
+import sys
 import time
 from typing import Any
 
@@ -29,6 +31,10 @@ from orchestrator.recording import Recorder
 from orchestrator.report import CaseOutcome, evaluate_expectations, write_report
 from orchestrator.scenario import Metric, Scenario, SourceMap, cases
 from orchestrator.system import System
+
+
+#: how the message of an interrupted case begins (orchestrator.master.Interrupted)
+INTERRUPTED = "interrupted"
 
 
 def slug(text: str) -> str:
@@ -98,6 +104,8 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     except SimulationFailure as exc:
         error, complete = str(exc), False
         result = getattr(exc, "result", None)
+    except KeyboardInterrupt as exc:  # outside the master's loop (compiled/fused modes)
+        error, complete = f"{INTERRUPTED} by {exc.args[0] if exc.args else 'SIGINT'}", False
     wall = time.perf_counter() - started
     values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
     coupling = {}
@@ -148,7 +156,7 @@ def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: s
         _save(result, results_dir / slug(label), {"scenario": scenario.name, "case": label})
         return result
     if exp.mode == "compiled":
-        return CompiledSystem(system, exp.step, exp.record_step).simulate(
+        return CompiledSystem(system, exp.step, exp.record_step, jit=exp.jit).simulate(
             exp.stop, exp.record_step, recorded_signals(scenario, system),
             output_dir=str(results_dir / slug(label)),
             metadata={"scenario": scenario.name, "case": label})
@@ -190,7 +198,8 @@ def _timing_rows(metadata: dict) -> list[dict]:
 def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                  out: pathlib.Path, progress: bool = True) -> bool:
     """Run every case and write results, metrics.json, report.md and plots; True if complete.
-    Every case is built (validated) before the first one runs."""
+    Every case is built (validated) before the first one runs; a failed case's message goes
+    to stderr as soon as it fails."""
     outcomes: list[CaseOutcome] = []
     results: dict[tuple[str, str], Any] = {}
     built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
@@ -204,9 +213,13 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         outcomes.append(outcome)
         if result is not None:
             results[row, col] = result
+        if not outcome.complete:  # say why on stderr at once (the report says it too)
+            print(f"simulation failed: case '{label}': {outcome.error}", file=sys.stderr)
+        if not outcome.complete and (outcome.error or "").startswith(INTERRUPTED):
+            break  # Ctrl-C / SIGTERM: report what ran, run no further case
     plots = _draw_plots(scenario, results, out / "plots")
     expectations = evaluate_expectations(scenario, outcomes)
-    metadata = {"scenario": scenario.name, "cases": len(outcomes),
+    metadata = {"scenario": scenario.name, "cases": len(outcomes), "cases_planned": len(built),
                 "wall_time_s": sum(o.wall_time for o in outcomes),
                 "expectations_passed": sum(r.passed for r in expectations),
                 "expectations_total": len(expectations)}

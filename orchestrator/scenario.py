@@ -44,6 +44,9 @@ class Component(_Strict):
     step: float | None = Field(None, gt=0, description="communication step in s")
     solver: Literal["rk4", "cvodes"] = "rk4"
     substeps: int = Field(1, ge=1, description="RK4 sub-steps per communication step")
+    isolate: bool = Field(False, description="FMU components: run the FMU in a worker process "
+                                             "of its own, so that a crash of its native code "
+                                             "ends only the run (see fmus/fmu_worker.py)")
 
     @model_validator(mode="after")
     def _one_source(self) -> "Component":
@@ -51,6 +54,9 @@ class Component(_Strict):
             raise ValueError("a component needs exactly one of 'block' or 'fmu'")
         if self.fmu is not None and (self.level or self.options):
             raise ValueError("'level' and 'options' belong to 'block' components, not 'fmu'")
+        if self.block is not None and self.isolate:
+            raise ValueError("'isolate' belongs to 'fmu' components (symbolic blocks run no "
+                             "native code of their own)")
         return self
 
 
@@ -124,6 +130,8 @@ class Experiment(_Strict):
                              "systems, fast); fused: one continuous CasADi ODE integrated by "
                              "CVODES (the monolithic reference)")
     record_step: float | None = Field(None, gt=0)
+    jit: bool = Field(False, description="compiled mode: generate C for the step function and "
+                                         "compile it (cached; pays off for long runs)")
     coupling_reference: Literal["none", "fused_cvodes", "fused_rk4"] = Field(
         "none", description="also run the monolithic fused model (all-symbolic systems) and "
                             "report the coupling error of the run against it")
