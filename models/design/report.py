@@ -32,11 +32,10 @@ from models.errors import InputError  # noqa: E402
 
 @dataclass
 class DesignReport:
-    """Checks, energy relations and written files of one design run."""
+    """Checks (energy relations, limits, sensitivity, Lyapunov) and files of one design run."""
 
     plant: str
     checks: list[cases.Check]
-    relations: list[dict] = field(default_factory=list)
     files: list[str] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
@@ -52,20 +51,15 @@ class DesignReport:
 
     def to_json(self) -> dict:
         """JSON-ready report."""
-        return {"plant": self.plant, "counts": self.counts(), "relations": self.relations,
+        return {"plant": self.plant, "counts": self.counts(), 
                 "checks": [c.describe() for c in self.checks], "files": self.files}
 
     def markdown(self) -> str:
         """The report as a markdown document."""
         lines = [f"# Design report: {self.plant}", "",
-                 "Verdicts: " + ", ".join(f"{k}: {v}" for k, v in self.counts().items()), "",
-                 "## Energy relations (4.20)", ""]
-        for r in self.relations:
-            lines.append(f"- `{r['surface']}`: k = `{r['k(lambda)']}` = "
-                         f"`{r['k(lambda) numeric']}` (beta = `{r['beta']}`, Gamma = "
-                         f"`{r['Gamma']}`, alpha = `{r['alpha']}`, {r['normalisation']} "
-                         "normalisation)")
-        lines += ["", "## Checks", "", "| eq. | rule | verdict | derived | thesis | note |",
+                 "Verdicts: " + ", ".join(f"{k}: {v}" for k, v in self.counts().items())]
+        lines += ["", "## Checks (the energy relations (4.20) are the k(lambda) rows)", "",
+                  "| eq. | rule | verdict | derived | thesis | note |",
                   "|---|---|---|---|---|---|"]
         for c in self.checks:
             d = c.describe()
