@@ -7,6 +7,7 @@ by signal name ("component.port"); several cases are overlaid in one figure.
 from __future__ import annotations
 
 import pathlib
+import textwrap
 from typing import Mapping, Protocol
 
 import matplotlib
@@ -91,7 +92,7 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path) -> pat
                                      zoom.ylim[1] - zoom.ylim[0], fill=False, lw=0.8,
                                      ls=":", color="0.3"))
         main.annotate(f"({zoom.name})", (zoom.xlim[1], zoom.ylim[1]), fontsize=9)
-    main.set_title(spec.title or spec.name)
+    main.set_title(textwrap.fill(spec.title or spec.name, 55), fontsize=10)
     main.legend(fontsize=8, loc="best")
     fig.tight_layout()
     path = folder / f"{spec.name}.png"
