@@ -28,24 +28,33 @@ interface the FMU does not offer, an unknown variable in ``parameters``/``start`
 """
 from __future__ import annotations
 
+import collections
+import contextlib
+import re
 import shutil
 import tempfile
 import zipfile
-from ctypes import POINTER, c_double
+from ctypes import POINTER, byref, c_double
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import fmpy
 import fmpy.fmi2
 import fmpy.fmi3
 import numpy as np
+from fmpy.fmi1 import FMICallException
 from fmpy.model_description import ModelDescription, read_model_description
 
-from models.errors import InputError
+from models.errors import InputError, SimulationFailure
 from orchestrator.components import Component, ComponentSpec, Port
 from orchestrator.timing import TimeBase
 
 _REAL_TYPES = ("Real", "Float64")
+#: limits of an FMU archive: members and uncompressed bytes (a zip bomb stops here)
+MAX_MEMBERS = 10_000
+MAX_BYTES = 1 << 30
+#: FMI major versions this importer runs
+SUPPORTED_FMI = (2, 3)
 
 
 def _variable_unit(v) -> str | None:
@@ -69,14 +78,37 @@ def _check_archive(path: Path) -> zipfile.ZipFile:
     if not zipfile.is_zipfile(path):
         raise InputError(f"FMU '{path}' is not a zip archive (an FMU is a zip file with a "
                          f"modelDescription.xml and binaries/ or sources/)")
-    zf = zipfile.ZipFile(path)
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputError(f"FMU '{path}' is not a readable zip archive: {exc}") from None
+    infos = zf.infolist()
+    if len(infos) > MAX_MEMBERS or sum(i.file_size for i in infos) > MAX_BYTES:
+        zf.close()
+        raise InputError(f"FMU '{path}' has {len(infos)} members and "
+                         f"{sum(i.file_size for i in infos)} bytes uncompressed, more than the "
+                         f"limits of {MAX_MEMBERS} members and {MAX_BYTES} bytes")
     for name in zf.namelist():
         if name.startswith("/") or "\\" in name or ":" in name or ".." in name.split("/"):
+            zf.close()
             raise InputError(f"FMU '{path}' contains an unsafe member name '{name}' (absolute "
                              f"or with '..'); refusing to extract it")
     if "modelDescription.xml" not in zf.namelist():
         raise InputError(f"FMU '{path}' has no modelDescription.xml at the top of the archive")
     return zf
+
+
+def _check_version(path: Path, zf: zipfile.ZipFile) -> None:
+    """InputError unless the model description declares FMI 2.x or 3.x (checked before the
+    schema, whose message for another version would not say what is wrong)."""
+    with zf.open("modelDescription.xml") as f:
+        head = f.read(8192).decode("utf-8", "replace")
+    found = re.search(r"""fmiVersion\s*=\s*["']([^"']*)["']""", head)
+    version = found.group(1) if found else None
+    if version is not None and not any(version.startswith(f"{v}.") for v in SUPPORTED_FMI):
+        zf.close()
+        raise InputError(f"FMU '{path}': fmiVersion '{version}' in modelDescription.xml is "
+                         f"not supported; smcosim imports FMI 2.0 and FMI 3.0 FMUs")
 
 
 def _platform_binary(path: Path, zf: zipfile.ZipFile, md: ModelDescription,
@@ -98,15 +130,20 @@ class FmuSpec(ComponentSpec):
     kind = "fmu"
 
     def __init__(self, name: str, path: str, *, parameters: Mapping[str, float] | None = None,
-                 start: Mapping[str, float] | None = None, step: float | None = None, interface: str | None = None, substeps: int = 10,
+                 start: Mapping[str, float] | None = None, step: float | None = None,
+                 interface: str | None = None, substeps: int = 10,
                  units: Mapping[str, str] | None = None,
-                 feedthrough: Mapping[str, tuple[str, ...]] | None = None):
-        self.name, self.path = name, Path(path)
+                 feedthrough: Mapping[str, tuple[str, ...]] | None = None,
+                 isolate: bool = False):
+        self.name, self.path, self.isolate = name, Path(path), bool(isolate)
         zf = _check_archive(self.path)
+        _check_version(self.path, zf)
         try:
             md = read_model_description(str(self.path), validate=True)
         except Exception as exc:
-            raise InputError(f"FMU '{path}': invalid modelDescription.xml: {exc}") from None
+            zf.close()
+            message = " ".join(str(exc).split())
+            raise InputError(f"FMU '{path}': invalid modelDescription.xml: {message}") from None
         self.model_description = md
         offered = [k for k, block in (("cs", md.coSimulation), ("me", md.modelExchange))
                    if block is not None]
@@ -163,29 +200,77 @@ class FmuSpec(ComponentSpec):
         de = self.model_description.defaultExperiment
         return _float(de.stepSize, 0.0) or None if de is not None else None
 
-    def instantiate(self, time_base: TimeBase, step_ticks: int) -> "FmuComponent":
+    def instantiate(self, time_base: TimeBase, step_ticks: int) -> Component:
+        if self.isolate:
+            from fmus.fmu_worker import IsolatedFmuComponent
+            return IsolatedFmuComponent(self, time_base, step_ticks)
         return FmuComponent(self, time_base, step_ticks)
 
     def describe(self) -> dict:
         md = self.model_description
         return super().describe() | {"path": str(self.path), "fmi_version": md.fmiVersion,
-                                     "interface": self.interface,
+                                     "interface": self.interface, "isolate": self.isolate,
                                      "generation_tool": md.generationTool}
 
 
+class _FmuLog:
+    """The FMU's log messages of status warning or worse (the last few, for error messages)."""
+
+    def __init__(self) -> None:
+        self.messages: collections.deque[str] = collections.deque(maxlen=4)
+        self.fmi2_callbacks = fmpy.fmi2.fmi2CallbackFunctions()
+        self.fmi2_callbacks.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(self._fmi2)
+        self.fmi2_callbacks.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(
+            fmpy.calloc)
+        self.fmi2_callbacks.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        try:  # formats the C varargs message (FMPy's own proxy)
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self.fmi2_callbacks))
+        except Exception:  # without the proxy the message is the unformatted text
+            pass
+
+    def _keep(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        if status >= 1:
+            text = (message or b"").decode("utf-8", "replace").strip()
+            self.messages.append(f"[{(category or b'').decode('utf-8', 'replace')}] {text}")
+
+    def _fmi2(self, env, instance, status, category, message) -> None:
+        self._keep(status, category, message)
+
+    def fmi3(self, env, status, category, message) -> None:
+        """The FMI 3.0 logMessage callback."""
+        self._keep(status, category, message)
+
+    def tail(self) -> str:
+        return f"; the FMU logged: {' | '.join(self.messages)}" if self.messages else ""
+
+
 class FmuComponent(Component):
-    """Runtime of an :class:`FmuSpec` (FMI 2.0 / 3.0, CS or ME)."""
+    """Runtime of an :class:`FmuSpec` (FMI 2.0 / 3.0, CS or ME).
+
+    A failing FMI call raises :class:`SimulationFailure` naming the component, the call, the
+    time and the FMU's last log messages. After an error only ``freeInstance`` is called at
+    the end, after ``fmi2Fatal``/``fmi3Fatal`` nothing (the standard allows no further call).
+    """
 
     def __init__(self, spec: FmuSpec, time_base: TimeBase, step_ticks: int):
         super().__init__(spec, time_base, step_ticks)
         md = spec.model_description
         self.md, self.fmi3 = md, spec.fmi_major == 3
         self.cs = spec.interface == "cs"
-        self.unzipdir = tempfile.mkdtemp(prefix="smcosim_fmu_")
-        fmpy.extract(str(spec.path), self.unzipdir)
+        self.log = _FmuLog()
+        self.failed: str | None = None  # None, "error" or "fatal"
+        self._t = 0.0  # time of the last call, for messages
+        self.fmu = None
+        self.unzipdir = tempfile.mkdtemp(prefix="smcosim_fmu_")  # private (mode 0700)
+        try:
+            fmpy.extract(str(spec.path), self.unzipdir)
+            self.fmu = self._load()
+        except BaseException:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            raise
         self.in_vr = [spec.vr[p.name] for p in spec.inputs]
         self.out_vr = [spec.vr[p.name] for p in spec.outputs]
-        self.fmu = self._load()
         self._get = self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal
         self._set = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
         self._states: set[int] = set()  # live FMU state snapshots, freed by free_state
@@ -199,6 +284,20 @@ class FmuComponent(Component):
         else:
             self.can_rollback = md.numberOfEventIndicators == 0
 
+    @contextlib.contextmanager
+    def _fmi(self, what: str, t: float | None = None) -> Iterator[None]:
+        """Turn a failing FMI call into a SimulationFailure and remember the FMU's state."""
+        if t is not None:
+            self._t = t
+        try:
+            yield
+        except FMICallException as exc:
+            self.failed = "fatal" if getattr(exc, "status", 3) == 4 else "error"
+            raise SimulationFailure(
+                f"component '{self.name}' (FMU {self.spec.path}) failed in {what} at "
+                f"t = {self._t} s: {exc}{self.log.tail()}", component=self.name,
+                time=self._t) from None
+
     def _load(self):
         md, spec = self.md, self.spec
         block = md.coSimulation if self.cs else md.modelExchange
@@ -209,11 +308,27 @@ class FmuComponent(Component):
             kwargs["instantiationToken"] = kwargs.pop("guid")
         else:
             cls = fmpy.fmi2.FMU2Slave if self.cs else fmpy.fmi2.FMU2Model
-        fmu = cls(**kwargs)
-        fmu.instantiate()
+        try:
+            fmu = cls(**kwargs)
+        except Exception as exc:  # dlopen failed or an FMI function is missing
+            raise InputError(f"FMU '{spec.path}' ({spec.name}): its binary cannot be loaded: "
+                             f"{exc}") from None
+        try:
+            if self.fmi3:
+                fmu.instantiate(logMessage=self.log.fmi3)
+            else:
+                fmu.instantiate(callbacks=self.log.fmi2_callbacks)
+        except Exception as exc:
+            fmu.freeLibrary()
+            raise InputError(f"FMU '{spec.path}' ({spec.name}): instantiation failed ({exc})"
+                             f"{self.log.tail()}") from None
         return fmu
 
     def initialize(self) -> None:
+        with self._fmi("initialization", 0.0):
+            self._initialize()
+
+    def _initialize(self) -> None:
         fmu = self.fmu
         params = self.spec.parameters
         if not self.fmi3:
@@ -256,13 +371,20 @@ class FmuComponent(Component):
         return self.dx.copy()
 
     def outputs(self, tick: int) -> np.ndarray:
-        if not self.cs:
-            self._me_point(self.time_base.seconds(tick), self.x.copy())
-        if self.in_vr:
-            self._set(self.in_vr, list(self.u))
-        return np.array(self._get(self.out_vr), dtype=float) if self.out_vr else np.zeros(0)
+        with self._fmi("outputs", self.time_base.seconds(tick)):
+            if not self.cs:
+                self._me_point(self.time_base.seconds(tick), self.x.copy())
+            if self.in_vr:
+                self._set(self.in_vr, list(self.u))
+            return np.array(self._get(self.out_vr), dtype=float) if self.out_vr \
+                else np.zeros(0)
 
     def do_step(self, tick: int) -> None:
+        with self._fmi("doStep" if self.cs else "a Model Exchange step",
+                       self.time_base.seconds(tick)):
+            self._do_step(tick)
+
+    def _do_step(self, tick: int) -> None:
         t = self.time_base.seconds(tick)
         h = self.time_base.seconds(self.step_ticks)
         if self.in_vr:
@@ -285,7 +407,8 @@ class FmuComponent(Component):
     def get_state(self) -> Any:
         if not self.cs:
             return self.x.copy()
-        state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
+        with self._fmi("getFMUstate"):
+            state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
         self._states.add(id(state))
         self._handles[id(state)] = state
         return state
@@ -294,26 +417,37 @@ class FmuComponent(Component):
         if not self.cs:
             self.x[:] = state
             return
-        if self.fmi3:
-            self.fmu.setFMUState(state)
-        else:
-            self.fmu.setFMUstate(state)
+        with self._fmi("setFMUstate"):
+            if self.fmi3:
+                self.fmu.setFMUState(state)
+            else:
+                self.fmu.setFMUstate(state)
 
     def free_state(self, state: Any) -> None:
         if not self.cs or id(state) not in self._states:
             return
         self._states.discard(id(state))
         del self._handles[id(state)]
-        if self.fmi3:
-            self.fmu.freeFMUState(state)
-        else:
-            self.fmu.freeFMUstate(state)
+        with self._fmi("freeFMUstate"):
+            if self.fmi3:
+                self.fmu.freeFMUState(state)
+            else:
+                self.fmu.freeFMUstate(state)
 
     def terminate(self) -> None:
+        """Terminate and free the instance (best effort: a failing call here does not hide the
+        run's own outcome) and remove the extracted FMU."""
         try:
-            for state in list(self._handles.values()):
-                self.free_state(state)
-            self.fmu.terminate()
-            self.fmu.freeInstance()
+            if self.fmu is not None and self.failed != "fatal":
+                try:
+                    if self.failed is None:
+                        for state in list(self._handles.values()):
+                            self.free_state(state)
+                        self.fmu.terminate()
+                except (FMICallException, SimulationFailure):
+                    pass
+                finally:
+                    self.fmu.freeInstance()
+            self.fmu = None
         finally:
             shutil.rmtree(self.unzipdir, ignore_errors=True)

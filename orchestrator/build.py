@@ -54,7 +54,7 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
                 fmu = pathlib.Path(comp.fmu)
                 fmu = fmu if fmu.is_absolute() else folder / fmu
                 system.add_fmu(name, str(fmu), parameters=comp.parameters, start=comp.start,
-                               step=step)
+                               step=step, isolate=comp.isolate)
     for name, stim in scenario.stimuli.items():
         with located(sources, ("stimuli", name)):
             system.add_block(name, stimulus_block(name, stim), step=exp.step)

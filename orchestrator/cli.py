@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 
 from models.errors import InputError, SimulationFailure
 
@@ -25,6 +27,10 @@ COMMAND_MODULES = {
     "design": "orchestrator.commands.design",
     "linearize": "orchestrator.commands.linearize",
 }
+
+
+#: signals that stop a run like Ctrl-C (results so far written, marked incomplete, exit 1)
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,8 +52,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stop(signum, frame) -> None:
+    from orchestrator.master import STOP
+    STOP.signal = signal.Signals(signum).name  # seen by the master even if native code
+    raise KeyboardInterrupt(STOP.signal)       # swallows this exception
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code. SIGTERM stops a run like
+    Ctrl-C: results so far are written and marked incomplete, exit code 1."""
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, _stop) for s in _STOP_SIGNALS} if in_main_thread else {}
     try:
         args = build_parser().parse_args(argv)
         return int(args._run(args) or 0)
@@ -57,8 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     except SimulationFailure as exc:
         print(f"simulation failed: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"interrupted by {exc.args[0] if exc.args else 'SIGINT (Ctrl-C)'}",
+              file=sys.stderr)
         return 1
     except Exception as exc:  # a defect of ours: one paragraph, traceback on request
         if os.environ.get("SMCOSIM_DEBUG"):
@@ -66,6 +82,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"internal error ({type(exc).__name__}): {str(exc).splitlines()[0] if str(exc) else ''}"
               f" - please report it; set SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
         return 1
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        if previous:
+            from orchestrator.master import STOP
+            STOP.signal = None
 
 
 if __name__ == "__main__":

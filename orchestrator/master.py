@@ -46,6 +46,38 @@ LOOP_SOLVERS = ("fixed_point", "newton", None)
 MAX_TICKS = 1e15
 
 
+class Interrupted(SimulationFailure):
+    """The run was stopped by Ctrl-C or SIGTERM (``signal`` names it); results are kept."""
+
+
+class _StopRequest:
+    """A stop asked for by a signal handler (orchestrator.cli): the loop checks it at every
+    communication point, since native code (CasADi) may swallow the KeyboardInterrupt the
+    handler raises while it runs a Python callback."""
+
+    signal: str | None = None
+
+
+STOP = _StopRequest()
+
+
+def _check_stop() -> None:
+    if STOP.signal is not None:
+        raise KeyboardInterrupt(STOP.signal)
+
+
+def _interrupt_inside(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt an exception was raised from (e.g. CasADi's SystemError when
+    the signal arrived in a Python callback of its C code), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 @dataclass
 class Plan:
     """The effective timing of a run, all in ticks of ``time_base``."""
@@ -237,6 +269,9 @@ class _Exchange:
         except (InputError, SimulationFailure):
             raise
         except Exception as exc:
+            interrupt = _interrupt_inside(exc)
+            if interrupt is not None:  # Ctrl-C/SIGTERM landed in a callback from C code
+                raise interrupt from None
             t = self.plan.time_base.seconds(tick)
             raise SimulationFailure(f"component '{comp}' failed in {what} at t = {t} s: {exc}",
                                     component=comp, time=t) from exc
@@ -393,20 +428,23 @@ def run(system, stop_time: float, *, step: float | None = None,
     tick = 0
     try:
         for name, spec in system.components.items():
-            ex.comps[name] = spec.instantiate(tb, plan_.steps[name])
+            ex.comps[name] = ex._call(name, 0, "loading", spec.instantiate, tb,
+                                      plan_.steps[name])
         ex.check_loops()
-        for comp in ex.comps.values():
-            comp.initialize()
+        for name, comp in ex.comps.items():
+            ex._call(name, 0, "initialization", comp.initialize)
         sig = [(k, c, i) for k, c, i, _, _ in signals]
         stepping = wallclock.perf_counter()  # after loading and initialising the components
         loop = _fast_loop(ex, sig, fast)
         recorder.metadata["stepping"] = "fastloop (C)" if loop else "python reference"
         finished = False
         while loop is not None and not finished:
+            _check_stop()
             finished = _run_chunk(loop, recorder)
             tick = loop.tick
             bar.update(tb.seconds(tick) - bar.n)
         while loop is None:
+            _check_stop()
             ex.exchange(tick)
             if tick % plan_.record == 0:
                 recorder.write(tb.seconds(tick), ex.sample(sig, tick))
@@ -421,8 +459,10 @@ def run(system, stop_time: float, *, step: float | None = None,
                     h.trim(min(ex.time.values()))
         stepping = wallclock.perf_counter() - stepping
     except (SimulationFailure, KeyboardInterrupt) as exc:
-        failure = exc if isinstance(exc, SimulationFailure) else SimulationFailure(
-            f"interrupted at t = {tb.seconds(tick)} s", time=tb.seconds(tick))
+        failure = exc if isinstance(exc, SimulationFailure) else Interrupted(
+            f"interrupted by {exc.args[0] if exc.args else 'SIGINT (Ctrl-C)'} at "
+            f"t = {tb.seconds(tick)} s; the results up to then are kept",
+            time=tb.seconds(tick), signal=exc.args[0] if exc.args else "SIGINT")
         failure.result = recorder.close(False, _wall(started) | {"error": str(failure)})
         raise failure from exc
     except InputError:

@@ -10,7 +10,8 @@ With an output directory the recorder writes, row by row while the run goes on:
 A file that looks complete is complete: data are written to ``*.part`` names and renamed when
 the run ends - to ``results.csv``/``results.bin`` after a complete run, to
 ``results.incomplete.csv``/``results.incomplete.bin`` after a failed one (which keeps every row
-computed before the failure). JSON files are written to a temporary name and renamed.
+computed before the failure; they are written again from memory first, so that both hold the
+same rows even when Ctrl-C came between the writes of a row). JSON files are written to a temporary name and renamed.
 """
 from __future__ import annotations
 
@@ -57,14 +58,17 @@ def read_binary(path: str | os.PathLike) -> Result:
                   dict(zip(names, header["units"][1:])), complete=header["complete"])
 
 
+def _csv_line(row: Sequence[float]) -> str:
+    return ",".join(repr(v) for v in row) + "\n"
+
+
 class Recorder:
     """Collects rows ``(t, values)``; see the module docstring for the files."""
 
     def __init__(self, names: Sequence[str], units: Sequence[str | None],
                  directory: str | os.PathLike | None = None, metadata: dict | None = None):
         self.names, self.units = list(names), list(units)
-        self.times: list[float] = []
-        self.rows: list[list[float]] = []
+        self._rows: list[list[float]] = []  # [t, values...] per row
         self.metadata = dict(metadata or {})
         self.directory = Path(directory) if directory is not None else None
         self._csv = self._bin = None
@@ -74,29 +78,53 @@ class Recorder:
             self._bin = open(self.directory / "results.bin.part", "wb")
             header = ["time [s]"] + [f"{n} [{u if u is not None else ''}]"
                                      for n, u in zip(self.names, self.units)]
-            self._csv.write(",".join(header) + "\n")
+            self._header = ",".join(header) + "\n"
+            self._csv.write(self._header)
 
     def write(self, t: float, values: Sequence[float]) -> None:
         """Append the row at time ``t`` s."""
-        self.times.append(t)
-        self.rows.append(list(values))
+        row = [float(t)] + [float(v) for v in values]
         if self._csv is not None:
-            row = [t] + list(values)
-            self._csv.write(",".join(repr(float(v)) for v in row) + "\n")
+            self._csv.write(_csv_line(row))
             self._bin.write(np.asarray(row, dtype="<f8").tobytes())
-            if len(self.rows) % _FLUSH_ROWS == 0:
+            if (len(self._rows) + 1) % _FLUSH_ROWS == 0:
                 self._csv.flush()
                 self._bin.flush()
+        self._rows.append(row)  # one append: a row is in memory entirely or not at all
+
+    @property
+    def times(self) -> list[float]:
+        """Times of the rows written so far in s."""
+        return [r[0] for r in self._rows]
+
+    @property
+    def rows(self) -> list[list[float]]:
+        """Values of the rows written so far (without the time)."""
+        return [r[1:] for r in self._rows]
+
+    def _rewrite(self) -> None:
+        """Write the .part files again from memory: after a failure or an interrupt that may
+        have come between the files' writes, both hold exactly the rows in memory."""
+        self._csv.seek(0)
+        self._csv.truncate()
+        self._csv.write(self._header)
+        self._csv.writelines(_csv_line(r) for r in self._rows)
+        self._bin.seek(0)
+        self._bin.truncate()
+        self._bin.write(np.asarray(self._rows, dtype="<f8").tobytes())
 
     def close(self, complete: bool, extra: dict | None = None) -> Result:
         """Finish the files (renamed complete or incomplete) and return the result."""
-        data = np.array(self.rows, dtype=float).reshape(len(self.times), len(self.names))
+        table = np.array(self._rows, dtype=float).reshape(len(self._rows), 1 + len(self.names))
+        times, data = table[:, 0], table[:, 1:]
         meta = self.metadata | dict(extra or {}) | {"complete": complete,
-                                                    "rows": len(self.times),
+                                                    "rows": len(self._rows),
                                                     "versions": versions()}
-        result = Result(np.array(self.times), {n: data[:, j] for j, n in enumerate(self.names)},
+        result = Result(times, {n: data[:, j] for j, n in enumerate(self.names)},
                         dict(zip(self.names, self.units)), complete, meta)
         if self._csv is not None:
+            if not complete:
+                self._rewrite()
             self._csv.close()
             self._bin.close()
             stem = "results" if complete else "results.incomplete"
@@ -104,7 +132,7 @@ class Recorder:
             os.replace(self.directory / "results.bin.part", self.directory / f"{stem}.bin")
             write_json(self.directory / f"{stem}.bin.json",
                        {"columns": ["time"] + self.names, "units": ["s"] + self.units,
-                        "dtype": "<f8", "rows": len(self.times), "complete": complete})
+                        "dtype": "<f8", "rows": len(self._rows), "complete": complete})
             write_json(self.directory / "metadata.json", meta)
             self._csv = self._bin = None
         return result
