@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import os
 import re
 import shutil
 import tempfile
@@ -308,11 +309,17 @@ class FmuComponent(Component):
             kwargs["instantiationToken"] = kwargs.pop("guid")
         else:
             cls = fmpy.fmi2.FMU2Slave if self.cs else fmpy.fmi2.FMU2Model
+        cwd = os.getcwd()
         try:
             fmu = cls(**kwargs)
         except Exception as exc:  # dlopen failed or an FMI function is missing
             raise InputError(f"FMU '{spec.path}' ({spec.name}): its binary cannot be loaded: "
                              f"{exc}") from None
+        finally:
+            # FMPy changes into the binary's folder to load it and does not change back when
+            # loading fails; that folder is removed afterwards, which would leave the process
+            # in a deleted working directory
+            os.chdir(cwd)
         try:
             if self.fmi3:
                 fmu.instantiate(logMessage=self.log.fmi3)

@@ -330,6 +330,7 @@ def bad_fmus(good: pathlib.Path, tmp: pathlib.Path, binary: pathlib.Path) -> dic
 
 
 def test_bad_fmu_files_are_input_errors_naming_the_file(good_fmu, fault_binary, tmp_path):
+    cwd = os.getcwd()
     for label, (fmu, words) in bad_fmus(good_fmu, tmp_path, fault_binary).items():
         path = fmu_scenario(tmp_path, fmu)
         for command in ("check", "run"):
@@ -344,6 +345,8 @@ def test_bad_fmu_files_are_input_errors_naming_the_file(good_fmu, fault_binary, 
                 assert str(fmu) in text and words in text, f"{label}: {text}"
                 assert "components.load" in text or label == "broken binary", text
                 assert "Traceback" not in text and "\n\n" not in text.strip(), text
+            # FMPy leaves the binary's (removed) folder as working directory when loading fails
+            assert os.getcwd() == cwd, f"{label} {command}: the working directory moved"
 
 
 @pytest.mark.parametrize("component, words", [
