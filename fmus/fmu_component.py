@@ -35,7 +35,7 @@ import re
 import shutil
 import tempfile
 import zipfile
-from ctypes import POINTER, byref, c_double
+from ctypes import POINTER, c_double
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
@@ -46,6 +46,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.model_description import ModelDescription, read_model_description
 
+from fmus import log_proxy
 from models.errors import InputError, SimulationFailure
 from orchestrator.components import Component, ComponentSpec, Port
 from orchestrator.timing import TimeBase
@@ -215,28 +216,28 @@ class FmuSpec(ComponentSpec):
 
 
 class _FmuLog:
-    """The FMU's log messages of status warning or worse (the last few, for error messages)."""
+    """The FMU's log messages of status warning or worse (the last few, for error messages).
+
+    FMI 2.0 messages come through :mod:`fmus.log_proxy` (formatted, routed to this instance).
+    """
 
     def __init__(self) -> None:
         self.messages: collections.deque[str] = collections.deque(maxlen=4)
         self.fmi2_callbacks = fmpy.fmi2.fmi2CallbackFunctions()
-        self.fmi2_callbacks.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(self._fmi2)
+        self.fmi2_callbacks.logger = log_proxy.logger()
+        self.fmi2_callbacks.componentEnvironment = log_proxy.register(self)
         self.fmi2_callbacks.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(
             fmpy.calloc)
         self.fmi2_callbacks.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        try:  # formats the C varargs message (FMPy's own proxy)
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(self.fmi2_callbacks))
-        except Exception:  # without the proxy the message is the unformatted text
-            pass
+
+    def receive(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        """An FMI 2.0 message routed here by the log proxy."""
+        self._keep(status, category, message)
 
     def _keep(self, status: int, category: bytes | None, message: bytes | None) -> None:
         if status >= 1:
             text = (message or b"").decode("utf-8", "replace").strip()
             self.messages.append(f"[{(category or b'').decode('utf-8', 'replace')}] {text}")
-
-    def _fmi2(self, env, instance, status, category, message) -> None:
-        self._keep(status, category, message)
 
     def fmi3(self, env, status, category, message) -> None:
         """The FMI 3.0 logMessage callback."""

@@ -26,6 +26,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu
 
+from fmus import log_proxy
 from fmus.crosscheck import compare, held_input
 from fmus.export import export_fmu
 from fmus.wrapper_config import SolverSettings
@@ -176,16 +177,16 @@ class Recorder:
     """FMI 2.0 callbacks that keep the wrapper's log messages."""
 
     def __init__(self):
-        from fmpy.logging import addLoggerProxy
-
+        # our per-instance proxy (fmus/log_proxy.py), not FMPy's single global one, which a
+        # dead Recorder would leave dangling for every later FMU of the process
         self.messages: list[tuple[int, str]] = []
         self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.logger = log_proxy.logger()
+        self.callbacks.componentEnvironment = log_proxy.register(self)
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        addLoggerProxy(ctypes.byref(self.callbacks))
 
-    def _log(self, env, name, status, category, message):
+    def receive(self, status, category, message):
         self.messages.append((status, message.decode()))
 
 
