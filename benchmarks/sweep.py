@@ -1,7 +1,7 @@
 """Benchmark 3: a 64-point sweep of scenarios/tagv_table_6_1.yaml on 1 and 2 worker processes.
 
-Reduced, as stated in the results: each point runs ONE case of the table (Hyper SMC at 2 % slip)
-for the full 25 s instead of every case; the 64 points are 8 drive frictions
+Reduced, as stated in the results: each point runs the Hyper SMC row of the table (its four
+slip cases, 0/2/3/4 %) for the full 25 s instead of all 15 cases; the 64 points are 8 drive frictions
 (``motor_R.parameters.b``) x 8 look-ahead distances (``path.parameters.lookahead``). The
 scenario's mode (compiled) is kept. Throughput = points / wall time of the whole sweep
 (``orchestrator.api.sweep``, including the start of the worker processes).
@@ -22,7 +22,8 @@ ONE_CASE = {
         "components.controller.level": "smc_hyper",
         "components.controller.parameters": {"V": 0.8, "lambda1": 2.0, "lambda2": 20.0,
                                              "eta1": 5.0, "eta2": 5.0, "phi": 0.1}}},
-    "matrix.columns": {"2%": {"components.vehicle.start.slip_R": 0.02}},
+    "matrix.columns": {f"{k}%": {"components.vehicle.start.slip_R": k / 100}
+                       for k in (0, 2, 3, 4)},
     "matrix.skip": [],
     "matrix.thesis": {},
 }
@@ -31,9 +32,10 @@ GRID = {"components.motor_R.parameters.b": list(np.linspace(2e-4, 6e-4, 8)),
 
 
 def run() -> dict:
-    out: dict = {"points": 64, "cases_per_point": 1, "stop_s": STOP,
+    out: dict = {"points": 64, "cases_per_point": 4, "stop_s": STOP,
                  "load_average_before": list(os.getloadavg()),
-                 "reduction": "one case (Hyper SMC / 2%) per point instead of the 15 cases of the table"}
+                 "reduction": "the Hyper SMC row (4 slip cases) per point instead of the 15 "
+                              "cases of the table"}
     walls = {}
     for workers in (1, 2):
         wall, table = timed(api.sweep, ROOT / "scenarios" / "tagv_table_6_1.yaml",
