@@ -26,3 +26,12 @@ def sliding_surface(slope: ca.SX, error: ca.SX, error_rate: ca.SX) -> ca.SX:
 def switched_term(eta: ca.SX, surface: ca.SX, error: ca.SX, boundary_layer: ca.SX) -> ca.SX:
     """The switched-gain term k e = eta sat(s/phi) |e| (see the module docstring)."""
     return eta * saturation(surface, boundary_layer) * ca.fabs(error)
+
+
+def decoupled_and_hyper_surfaces(slope1: ca.SX, error1: ca.SX, rate1: ca.SX, slope2: ca.SX,
+                                 error2: ca.SX, rate2: ca.SX) -> dict[str, ca.SX]:
+    """s1, s2 of two decoupled surfaces ((5.5)-(5.6), (6.3)-(6.4)) and the hyper surface
+    s = s1 + s2 ((5.28), (6.25)) of a SIMO controller."""
+    s1 = sliding_surface(slope1, error1, rate1)
+    s2 = sliding_surface(slope2, error2, rate2)
+    return {"s1": s1, "s2": s2, "s": s1 + s2}

@@ -27,7 +27,7 @@ from __future__ import annotations
 import casadi as ca
 
 from models.block import Block, BlockBuilder
-from models.controllers.laws import sliding_surface, switched_term
+from models.controllers.laws import decoupled_and_hyper_surfaces, switched_term
 from models.registry import register
 
 
@@ -42,9 +42,8 @@ def _ports(b: BlockBuilder) -> dict[str, ca.SX]:
          "lambda1": b.parameter("lambda1", "1/s", 2.0, "lateral surface slope (6.3)", min=0.0),
          "lambda2": b.parameter("lambda2", "1/s", 20.0, "heading surface slope (6.4)",
                                 min=0.0)}
-    s["s1"] = sliding_surface(s["lambda1"], s["e_p"], s["e_p_dot"])
-    s["s2"] = sliding_surface(s["lambda2"], s["e_theta"], s["e_theta_dot"])
-    s["s"] = s["s1"] + s["s2"]
+    s |= decoupled_and_hyper_surfaces(s["lambda1"], s["e_p"], s["e_p_dot"],
+                                      s["lambda2"], s["e_theta"], s["e_theta_dot"])
     return s
 
 

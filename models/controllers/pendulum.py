@@ -29,7 +29,7 @@ from __future__ import annotations
 import casadi as ca
 
 from models.block import Block, BlockBuilder, saturation
-from models.controllers.laws import sliding_surface, switched_term
+from models.controllers.laws import decoupled_and_hyper_surfaces, switched_term
 from models.registry import register
 
 
@@ -42,9 +42,8 @@ def _ports(b: BlockBuilder, lambda1: float, lambda2: float) -> dict[str, ca.SX]:
          "lambda1": b.parameter("lambda1", "1/s", lambda1, "cart surface slope (5.5)", min=0.0),
          "lambda2": b.parameter("lambda2", "1/s", lambda2, "pendulum surface slope (5.6)",
                                 min=0.0)}
-    s["s1"] = sliding_surface(s["lambda1"], s["x"], s["x_dot"])
-    s["s2"] = sliding_surface(s["lambda2"], s["theta"], s["theta_dot"])
-    s["s"] = s["s1"] + s["s2"]
+    s |= decoupled_and_hyper_surfaces(s["lambda1"], s["x"], s["x_dot"],
+                                      s["lambda2"], s["theta"], s["theta_dot"])
     return s
 
 
