@@ -251,6 +251,7 @@ class CompiledSystem:
                              f"of any component")
         idx = [self.output_names.index(n) for n in names]
         meta = {"mode": "compiled co-simulation (one CasADi step function)",
+                "algorithm": "jacobi",
                 "base_step": self.h, "jit": self.jit,
                 "system": self.system.describe()} | dict(metadata or {})
         recorder = Recorder(names, [self.units.get(n) for n in names], output_dir, meta)

@@ -109,7 +109,11 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     wall = time.perf_counter() - started
     values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
     coupling = {}
-    if complete and scenario.experiment.coupling_reference != "none" and result is not None:
+    exp = scenario.experiment
+    if exp.mode == "compiled" and exp.master != "jacobi":
+        error = (f"mode compiled runs the Jacobi scheme; experiment.master {exp.master} was "
+                 f"not used (set master: jacobi, or mode: cosim for {exp.master})")
+    if complete and exp.coupling_reference != "none" and result is not None:
         try:
             coupling = coupling_error(system, scenario, result)
             values["coupling_error"] = max((e["relative"] for e in coupling.values()),

@@ -27,6 +27,7 @@ experiment:
   step: 0.0001
   record_step: 0.0005
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [motor.flange.phi, motor.flange.w, controller.u, load.y]
 metrics:
   - {name: settling_time, kind: settling_time, signal: motor.flange.phi, reference: 1.0}

@@ -27,6 +27,7 @@ experiment:
   step: 0.0001
   record_step: 0.0005
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [motor.flange.phi, motor.flange.w, controller.u, controller.s, motor.pin.i]
 metrics:
   - {name: rise_time, kind: rise_time, signal: motor.flange.phi, reference: 20.0}

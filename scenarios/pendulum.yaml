@@ -26,6 +26,7 @@ experiment:
   step: 0.0005
   record_step: 0.005
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [pendulum.x, pendulum.x_dot, pendulum.theta, pendulum.theta_dot, pendulum.energy,
          controller.force, controller.s1, controller.s2]
 metrics:

@@ -26,6 +26,7 @@ experiment:
   step: 0.001
   record_step: 0.01
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [plant.y, plant.y_dot, controller.u, controller.s]
 metrics:
   - {name: settling_time, kind: settling_time, signal: plant.y, reference: 1.0}

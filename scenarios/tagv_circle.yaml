@@ -91,6 +91,7 @@ experiment:
   step: 0.001
   record_step: 0.01
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [vehicle.x, vehicle.y, vehicle.theta, path.error, vision.estimate.x, vision.estimate.y,
          planner.e_p, planner.e_theta, controller.yaw_rate_cmd, controller.s1, controller.s2,
          controller.s, loop_R.v, loop_L.v, motor_R.pin.i, motor_L.pin.i, vehicle.track_R.f,

@@ -38,6 +38,7 @@ experiment:
   step: 0.001
   record_step: 0.01
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [vehicle.x, vehicle.y, vehicle.theta, vehicle.V, vehicle.yaw_rate, vehicle.turning_radius]
 metrics:
   - {name: turning_radius, kind: fitted_radius, signal: vehicle.x, signal_y: vehicle.y, window: 20.0}

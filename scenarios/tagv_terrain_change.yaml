@@ -79,6 +79,7 @@ experiment:
   step: 0.001
   record_step: 0.01
   mode: compiled
+  master: jacobi  # compiled mode has the sampled-data semantics of the Jacobi master
 record: [vehicle.x, vehicle.y, vehicle.theta, vehicle.V, vehicle.yaw_rate, path.error,
          terrain.y, controller.yaw_rate_cmd, vehicle.track_R.f, vehicle.track_L.f,
          motor_R.pin.i, motor_L.pin.i, loop_R.v, loop_L.v]
