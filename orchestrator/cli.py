@@ -76,11 +76,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"interrupted by {exc.args[0] if exc.args else 'SIGINT (Ctrl-C)'}",
               file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader went away (e.g. `smcosim blocks | head`)
+        sys.stdout = open(os.devnull, "w")  # no second error while Python flushes stdout
+        return 0
     except Exception as exc:  # a defect of ours: one paragraph, traceback on request
         if os.environ.get("SMCOSIM_DEBUG"):
             raise
-        print(f"internal error ({type(exc).__name__}): {str(exc).splitlines()[0] if str(exc) else ''}"
-              f" - please report it; set SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"internal error ({type(exc).__name__}): {first} - please report it; set "
+              f"SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
         return 1
     finally:
         for signum, handler in previous.items():
