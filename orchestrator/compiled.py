@@ -124,6 +124,9 @@ class CompiledSystem:
         tb = self.time_base
         base = math.gcd(*[tb.ticks(k, v) for k, v in steps.items()])
         self.h = tb.seconds(base)
+        if record_interval and tb.ticks("record interval", record_interval) % base:
+            raise InputError(f"record interval {record_interval} s is not a whole number of "
+                             f"the base step {self.h} s of the compiled system")
         self.system, self.schedule = system, _schedule(system)
         self.order = list(specs)
         self.jit = jit
@@ -242,8 +245,12 @@ class CompiledSystem:
         if n_steps * base != tb.ticks("stop time", stop_time):
             raise InputError(f"stop time {stop_time} s is not a whole number of base steps "
                              f"{self.h} s")
-        every = 1 if record_interval is None else tb.ticks("record interval",
-                                                           record_interval) // base
+        every = 1
+        if record_interval is not None:
+            every, rest = divmod(tb.ticks("record interval", record_interval), base)
+            if rest or every < 1:
+                raise InputError(f"record interval {record_interval} s is not a whole number "
+                                 f"of the base step {self.h} s of the compiled system")
         names = signals or self.output_names
         unknown = [n for n in names if n not in self.output_names]
         if unknown:

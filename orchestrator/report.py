@@ -57,6 +57,10 @@ def evaluate_expectations(scenario: Scenario, outcomes: list[CaseOutcome]
                                              f"no case named '{exp.case}'"))
         for o in targets:
             value = o.metrics.get(exp.metric)
+            if not o.complete:
+                results.append(ExpectationResult(exp, o.label, value, False,
+                                                 "not evaluated: the case did not complete"))
+                continue
             if value is None or (isinstance(value, float) and math.isnan(value)):
                 results.append(ExpectationResult(exp, o.label, value, False,
                                                  f"metric '{exp.metric}' not available"))

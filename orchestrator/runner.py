@@ -110,16 +110,18 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
     coupling = {}
     exp = scenario.experiment
+    notes = [error] if error else []
     if exp.mode == "compiled" and exp.master != "jacobi":
-        error = (f"mode compiled runs the Jacobi scheme; experiment.master {exp.master} was "
-                 f"not used (set master: jacobi, or mode: cosim for {exp.master})")
+        notes.append(f"mode compiled runs the Jacobi scheme; experiment.master {exp.master} "
+                     f"was not used (set master: jacobi, or mode: cosim for {exp.master})")
     if complete and exp.coupling_reference != "none" and result is not None:
         try:
             coupling = coupling_error(system, scenario, result)
             values["coupling_error"] = max((e["relative"] for e in coupling.values()),
                                            default=0.0)
         except (InputError, SimulationFailure) as exc:  # the run itself is fine: say so
-            error = f"no coupling error: {exc}"
+            notes.append(f"no coupling error: {exc}")
+    error = "; ".join(notes) or None
     row_col = label.split(" / ", 1) + [""]
     timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
@@ -142,11 +144,14 @@ def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, di
     except RuntimeError as exc:
         raise SimulationFailure(f"the fused reference failed ({method}): "
                                 f"{str(exc).splitlines()[-1]}") from None
-    n = min(len(ref.time), len(result.time))
+    t = np.asarray(result.time)
+    if len(ref.time) < 2 or ref.time[-1] < t[-1] - 1e-12:
+        raise SimulationFailure("the fused reference does not cover the run")
     out = {}
-    for name in names:
-        diff = np.abs(np.asarray(result[name])[:n] - np.asarray(ref[name])[:n])
-        span = float(np.ptp(ref[name][:n])) or 1.0
+    for name in names:  # compared at the run's own record instants
+        reference = np.interp(t, ref.time, ref[name])
+        diff = np.abs(np.asarray(result[name]) - reference)
+        span = float(np.ptp(reference)) or 1.0
         out[name] = {"max_abs": float(np.max(diff)), "relative": float(np.max(diff) / span)}
     return out
 
@@ -208,12 +213,19 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     results: dict[tuple[str, str], Any] = {}
     built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
              for row, col, case in cases(scenario)]
+    folders: dict[str, str] = {}
+    for row, col, _, _ in built:  # one results folder per case: labels must not collide
+        label = " / ".join(p for p in (row, col) if p) or scenario.name
+        other = folders.setdefault(slug(label), label)
+        if other != label:
+            raise InputError(f"scenario {scenario.name}: cases '{other}' and '{label}' would "
+                             f"write the same results folder '{slug(label)}'; rename one")
     out.mkdir(parents=True, exist_ok=True)
     for row, col, case, system in built:
         label = " / ".join(p for p in (row, col) if p) or scenario.name
         outcome, result = run_case(case, sources, folder, out / "results", label, progress,
                                    system)
-        outcome.row, outcome.column = row, col
+        outcome.row, outcome.column = (row, col) if scenario.matrix else (scenario.name, "")
         outcomes.append(outcome)
         if result is not None:
             results[row, col] = result

@@ -32,7 +32,7 @@ def test_expectations_hold_and_fail_with_reasons():
     scenario = Scenario.model_validate(SCENARIO)
     results = evaluate_expectations(scenario, outcomes())
     assert [r.passed for r in results] == [True, False, True, False]
-    assert "> max 1" in results[1].reason
+    assert results[1].reason == "not evaluated: the case did not complete"
     assert "is not below P / 0%" in results[3].reason
 
 

@@ -85,7 +85,7 @@ def test_pendulum_p_law_is_undamped_and_smc_damps(tmp_path):
 def test_tagv_circle_converges_at_the_mm_scale(tmp_path):
     code, out, data = run(tmp_path, "tagv_circle", "experiment.stop=15.0")
     assert code == 0
-    metrics = case(data, "run")["metrics"]
+    metrics = case(data, "tagv_circle")["metrics"]
     assert abs(metrics["tracking_error_mm"]) < 50.0
     assert metrics["convergence_time"] < 10.0
     result = read_binary(out / "results" / "tagv_circle" / "results.bin")
