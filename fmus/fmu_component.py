@@ -283,8 +283,9 @@ class FmuComponent(Component):
         self.pure_outputs = not self.cs  # a CS FMU may commit a sample on the first read
         if self.cs:
             self.can_rollback = bool(md.coSimulation.canGetAndSetFMUstate)
-        else:
-            self.can_rollback = md.numberOfEventIndicators == 0
+        else:  # discrete states move at events: only the FMU's own state restores them
+            self.can_rollback = bool(md.modelExchange.canGetAndSetFMUstate)
+        self._next_event: float | None = None  # ME: the next time event the FMU asked for
 
     @contextlib.contextmanager
     def _fmi(self, what: str, t: float | None = None) -> Iterator[None]:
@@ -351,18 +352,51 @@ class FmuComponent(Component):
             self._set(self.in_vr, list(self.u))
         fmu.exitInitializationMode()
         if not self.cs:
-            self._settle_events()
+            self._next_event = self._settle_events()
             fmu.enterContinuousTimeMode()
             self._px = self.x.ctypes.data_as(POINTER(c_double))
             self._pdx = self.dx.ctypes.data_as(POINTER(c_double))
             if self.nx:
                 fmu.getContinuousStates(self._px, self.nx)
 
-    def _settle_events(self) -> None:
+    def _settle_events(self) -> float | None:
+        """Event iteration (ME, in event mode); returns the next time event or None."""
         update = self.fmu.updateDiscreteStates if self.fmi3 else self.fmu.newDiscreteStates
         for _ in range(1000):
-            if not update()[0]:
-                return
+            info = update()
+            if not info[0]:
+                break
+        return float(info[5]) if info[4] else None
+
+    def _event(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Handle an event at ``t`` (ME): discrete update, then back to continuous time; the
+        FMU may re-initialise its continuous states, which are returned."""
+        self._me_point(t, x)
+        self.fmu.enterEventMode()
+        self._next_event = self._settle_events()
+        self.fmu.enterContinuousTimeMode()
+        if self.nx:
+            self.fmu.getContinuousStates(self._px, self.nx)
+        return self.x.copy()
+
+    def _integrate(self, t0: float, t1: float, x: np.ndarray, substeps: int
+                   ) -> tuple[np.ndarray, bool, float]:
+        """Classical RK4 from t0 to t1 with the inputs held; returns (x, event, t): event is
+        True when the FMU asked for one (a state event) at a sub-step's end t, which then
+        ends the segment there."""
+        dt = (t1 - t0) / substeps
+        for i in range(substeps):
+            ti = t0 + i * dt
+            k1 = self._derivatives(ti, x)
+            k2 = self._derivatives(ti + dt / 2, x + dt / 2 * k1)
+            k3 = self._derivatives(ti + dt / 2, x + dt / 2 * k2)
+            k4 = self._derivatives(ti + dt, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t_end = t1 if i == substeps - 1 else ti + dt
+            self._me_point(t_end, x)
+            if self.fmu.completedIntegratorStep()[0]:
+                return x, True, t_end
+        return x, False, t1
 
     def _me_point(self, t: float, x: np.ndarray) -> None:
         self.fmu.setTime(t)
@@ -400,21 +434,27 @@ class FmuComponent(Component):
         if self.cs:
             self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             return
-        x = self.x.copy()
-        dt = h / self.spec.substeps
-        for i in range(self.spec.substeps):  # classical RK4 with the inputs held
-            ti = t + i * dt
-            k1 = self._derivatives(ti, x)
-            k2 = self._derivatives(ti + dt / 2, x + dt / 2 * k1)
-            k3 = self._derivatives(ti + dt / 2, x + dt / 2 * k2)
-            k4 = self._derivatives(ti + dt, x + dt * k3)
-            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            self._me_point(ti + dt, x)
-            self.fmu.completedIntegratorStep()
+        # RK4 segments split at the FMU's time events (and at state events it signals at a
+        # sub-step's end); an event at the step's end is handled there, so the outputs at the
+        # next communication point already show its discrete update
+        x, t_now, t_end = self.x.copy(), t, t + h
+        tiny = 1e-12 * max(1.0, abs(t_end))
+        while t_now < t_end - tiny:
+            te = self._next_event
+            stop = t_end if te is None or te >= t_end - tiny or te <= t_now + tiny else te
+            n = max(1, round(self.spec.substeps * (stop - t_now) / h))
+            x, state_event, t_now = self._integrate(t_now, stop, x, n)
+            if state_event or (te is not None and abs(t_now - te) <= tiny):
+                x = self._event(t_now, x)
+        self._me_point(t_end, x)
 
     def get_state(self) -> Any:
-        if not self.cs:
-            return self.x.copy()
+        if not self.cs:  # the FMU's own state (discrete states) plus what we integrate
+            with self._fmi("getFMUstate"):
+                state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
+            self._states.add(id(state))
+            self._handles[id(state)] = state
+            return ("me", state, self.x.copy(), self._next_event)
         with self._fmi("getFMUstate"):
             state = self.fmu.getFMUState() if self.fmi3 else self.fmu.getFMUstate()
         self._states.add(id(state))
@@ -423,7 +463,13 @@ class FmuComponent(Component):
 
     def set_state(self, state: Any) -> None:
         if not self.cs:
-            self.x[:] = state
+            _, fmu_state, x, self._next_event = state
+            with self._fmi("setFMUstate"):
+                if self.fmi3:
+                    self.fmu.setFMUState(fmu_state)
+                else:
+                    self.fmu.setFMUstate(fmu_state)
+            self.x[:] = x
             return
         with self._fmi("setFMUstate"):
             if self.fmi3:
@@ -432,7 +478,9 @@ class FmuComponent(Component):
                 self.fmu.setFMUstate(state)
 
     def free_state(self, state: Any) -> None:
-        if not self.cs or id(state) not in self._states:
+        if not self.cs:
+            state = state[1]
+        if id(state) not in self._states:
             return
         self._states.discard(id(state))
         del self._handles[id(state)]
