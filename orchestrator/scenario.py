@@ -559,12 +559,23 @@ def _check_cases(scenario: Scenario, sources: SourceMap) -> None:
         try:
             apply_overrides(scenario, {**rows[row], **columns[col]})
         except InputError as exc:
-            key = ("matrix", "rows", row) if not columns[col] else ("matrix", "columns", col)
+            key = ("matrix", "rows", row) if _blame_row(scenario, rows[row], columns[col]) \
+                else ("matrix", "columns", col)
             file, line = sources.locate(key)
             where = f"{file}: line {line}" if line else file
             label = " / ".join(p for p in (row, col) if p)
             raise InputError(f"{where}: key '{'.'.join(key)}': case '{label}': {exc}") \
                 from None
+
+
+def _blame_row(scenario: Scenario, row: dict, column: dict) -> bool:
+    """True when the row's overrides alone are invalid, or the column's alone are valid."""
+    for overrides, is_row in ((row, True), (column, False)):
+        try:
+            apply_overrides(scenario, overrides)
+        except InputError:
+            return is_row
+    return not column
 
 
 Case = tuple[str, str, Scenario]

@@ -169,3 +169,27 @@ def test_a_column_override_never_leaks_into_other_cases(tmp_path):
     assert expanded["first"] == expanded["last"] == {"J": 1e-4, "b": 0.01}
     assert scenario.matrix.rows["light"] == {"components.motor.parameters": {"J": 1e-4,
                                                                              "b": 0.01}}
+
+
+def test_an_invalid_case_is_blamed_on_the_row_or_column_that_breaks_it(tmp_path):
+    matrix = textwrap.dedent("""\
+        matrix:
+          rows:
+            good: {}
+            bad: {components.motor.substeps: 0}
+          columns:
+            c1: {experiment.stop: 0.2}
+            c2: {experiment.stop: 0.3}
+        """)
+    path = write(tmp_path, "rows.yaml", BASE + matrix)
+    with pytest.raises(InputError) as err:
+        load_scenario(path)
+    line = 1 + (BASE + matrix).splitlines().index("    bad: {components.motor.substeps: 0}")
+    assert "key 'matrix.rows.bad'" in str(err.value) and f"line {line}:" in str(err.value)
+    text = BASE + matrix.replace("bad: {components.motor.substeps: 0}", "bad: {}").replace(
+        "c2: {experiment.stop: 0.3}", "c2: {experiment.step: -1}")
+    path = write(tmp_path, "cols.yaml", text)
+    with pytest.raises(InputError) as err:
+        load_scenario(path)
+    line = 1 + text.splitlines().index("    c2: {experiment.step: -1}")
+    assert "key 'matrix.columns.c2'" in str(err.value) and f"line {line}:" in str(err.value)
