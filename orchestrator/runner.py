@@ -175,15 +175,18 @@ def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: s
 
 
 def _run_fused(system: Any, scenario: Scenario, label: str) -> Any:
-    """The monolithic run: one CasADi ODE integrated by CVODES (all-symbolic systems)."""
+    """The monolithic run: one CasADi ODE (all-symbolic systems), integrated by CVODES or, for
+    switching laws on which CVODES stalls, by fixed-step RK4 (``experiment.fused_solver``)."""
     exp = scenario.experiment
     fused = system.fuse()
+    interval = exp.record_step or exp.step
+    substeps = max(1, round(interval / exp.step))  # RK4 at the experiment's step
     try:
-        return fused.simulate(exp.stop, exp.record_step or exp.step,
-                              signals=recorded_signals(scenario, system))
+        return fused.simulate(exp.stop, interval, signals=recorded_signals(scenario, system),
+                              method=exp.fused_solver, substeps=substeps)
     except RuntimeError as exc:  # CVODES failure inside CasADi
-        raise SimulationFailure(f"case {label}: the fused CVODES integration failed: "
-                                f"{str(exc).splitlines()[-1]}") from None
+        raise SimulationFailure(f"case {label}: the fused {exp.fused_solver} integration "
+                                f"failed: {str(exc).splitlines()[-1]}") from None
 
 
 def _save(result: Any, folder: pathlib.Path, metadata: dict) -> None:

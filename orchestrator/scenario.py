@@ -130,6 +130,9 @@ class Experiment(_Strict):
                              "systems, fast); fused: one continuous CasADi ODE integrated by "
                              "CVODES (the monolithic reference)")
     record_step: float | None = Field(None, gt=0)
+    fused_solver: Literal["cvodes", "rk4"] = Field(
+        "cvodes", description="mode fused: CVODES (error-controlled) or fixed-step RK4 at "
+                              "'step' (for relays and clipping, on which CVODES stalls)")
     jit: bool = Field(False, description="compiled mode: generate C for the step function and "
                                          "compile it (cached; pays off for long runs)")
     coupling_reference: Literal["none", "fused_cvodes", "fused_rk4"] = Field(

@@ -199,3 +199,21 @@ def test_coupling_error_is_reported_and_first_order_in_the_step(tmp_path):
         assert "Coupling error against the monolithic" in (out / "report.md").read_text()
     # zero-order hold coupling is first order: ten times smaller step, about ten times less error
     assert 5 < errors[0] / errors[1] < 20, errors
+
+
+def test_fused_mode_with_rk4_runs_the_relay_loop_that_cvodes_cannot(tmp_path):
+    rows = 'matrix.rows={"SMC": {components.controller.level: smc}}'
+    code, out, data = run(tmp_path / "cvodes", "motor_step", "experiment.stop=0.3",
+                          "experiment.mode=fused", rows, "expectations=[]")
+    assert code == 1 and "cvodes" in case(data, "SMC")["error"]
+    code, out, data = run(tmp_path / "rk4", "motor_step", "experiment.stop=0.3",
+                          "experiment.mode=fused", "experiment.fused_solver=rk4", rows,
+                          "expectations=[]")
+    assert code == 0
+    fused = case(data, "SMC")["metrics"]
+    code, out, data = run(tmp_path / "compiled", "motor_step", "experiment.stop=0.3", rows,
+                          "expectations=[]")
+    compiled = case(data, "SMC")["metrics"]
+    # the continuous (fused) relay and the sampled (compiled) relay reach 20 rad alike
+    assert fused["rise_time"] == pytest.approx(compiled["rise_time"], rel=0.05)
+    assert fused["overshoot"] < 1e-3
