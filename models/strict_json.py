@@ -15,10 +15,11 @@ import json
 import math
 import os
 import pathlib
-import uuid
 from typing import Any
 
 import numpy as np
+
+from models.owned_files import written
 
 #: top-level key listing the values written as null because they were NaN or +-Infinity
 NON_FINITE = "non_finite"
@@ -84,22 +85,14 @@ def loads(text: str | bytes) -> Any:
     return data
 
 
-def temporary_name(path: pathlib.Path) -> pathlib.Path:
-    """A unique temporary name in the folder of ``path``, ending in ``.part``."""
-    return path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.part")
-
-
 def write_json(path: str | os.PathLike, data: Any) -> pathlib.Path:
-    """Write ``data`` as strict JSON atomically (a temporary name in the folder, then
-    renamed: a file that exists is complete); returns the path."""
-    path = pathlib.Path(path)
-    tmp = temporary_name(path)
-    try:
-        tmp.write_text(dumps(data) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    """Write ``data`` as strict JSON atomically (:func:`models.owned_files.written`: a
+    temporary name in the folder, then renamed: a file that exists is complete); returns the
+    path."""
+    text = dumps(data) + "\n"
+    with written(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return pathlib.Path(path)
 
 
 def read_json(path: str | os.PathLike) -> Any:

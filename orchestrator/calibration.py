@@ -50,10 +50,12 @@ import numpy as np
 import yaml
 
 from models.errors import InputError, SimulationFailure
+from models.owned_files import save_png, written
 from models.strict_json import write_json
 from orchestrator.scenarios.build import build_system, recorded_signals, signal_exists
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.output.formats import read_result, split_label
+from orchestrator.output.outputs import OutputLock
 from orchestrator.runner import slug
 from orchestrator.stepping.master import Interrupted
 from orchestrator.scenarios.schema import (Scenario, SourceMap, apply_overrides, case_labels,
@@ -827,16 +829,16 @@ def solve(problem: Problem, out: pathlib.Path, settings: Settings, *, workers: i
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    ev = Evaluator(problem, out, workers=workers, scheduler=scheduler, on_point=on_point)
-    try:
-        outcome = _solve(problem, ev, out, settings, scenario_path)
-        (out / f"{problem.kind}.incomplete.json").unlink(missing_ok=True)  # of an earlier stop
-        return outcome
-    except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM (the CLI's handler raises it)
-        raise _interrupted(problem, ev, out, exc) from None
-    finally:
-        ev.close()
+    with OutputLock(out) as lock:  # a sweep, run or fit on the same folder: exit code 2
+        ev = Evaluator(problem, out, workers=workers, scheduler=scheduler, on_point=on_point)
+        try:
+            outcome = _solve(problem, ev, out, settings, scenario_path)
+            lock.manifest.remove_own(out, [f"{problem.kind}.incomplete.json"])  # an earlier stop
+            return outcome
+        except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM (the CLI's handler raises it)
+            raise _interrupted(problem, ev, out, exc) from None
+        finally:
+            ev.close()
 
 
 def _interrupted(problem: Problem, ev: Evaluator, out: pathlib.Path,
@@ -985,16 +987,14 @@ def _write(problem: Problem, out: pathlib.Path, summary: dict, best: np.ndarray,
     doc = override_document(problem, best, scenario_path, out)
     header = (f"# {kind} result of {problem.scenario.name}: the fitted values; use it with "
               f"'smcosim run' or as 'extends:' of another scenario\n")
-    tmp = files["scenario"].with_name("fitted.yaml.part")
-    tmp.write_text(header + yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
-    tmp.replace(files["scenario"])
+    with written(files["scenario"]) as tmp:
+        tmp.write_text(header + yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
     feasible = [problem.kind == "fit" or violation(problem, ev.one(x)) <= 1e-9
                 for x, _ in ev.history]
     plot_convergence(ev.history, problem, files["plot"], feasible)
     write_json(files["json"], summary)
-    tmp = files["report"].with_name(files["report"].name + ".part")
-    tmp.write_text(report_markdown(summary))
-    tmp.replace(files["report"])
+    with written(files["report"]) as tmp:
+        tmp.write_text(report_markdown(summary))
     return files
 
 
@@ -1037,11 +1037,7 @@ def plot_convergence(history: list[tuple[np.ndarray, float]], problem: Problem,
     bottom.grid(True, lw=0.4, alpha=0.6)
     bottom.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.part.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_png(fig, path, dpi=100)
 
 
 def _fmt(value: Any) -> str:

@@ -6,6 +6,7 @@ Each command module defines ``add_arguments(parser)`` and ``run(args) -> int`` a
 """
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import sys
@@ -127,16 +128,33 @@ def _dispatch(argv: list[str] | None) -> int:
     except BrokenPipeError:  # the reader went away (e.g. `smcosim blocks | head`)
         sys.stdout = open(os.devnull, "w")  # no second error while Python flushes stdout
         return 0
-    except Exception as exc:  # a defect of ours: one paragraph, traceback on request
-        if STOP.signal is not None:  # the interrupt, raised inside code that re-raised it
-            print(f"interrupted by {STOP.signal}", file=sys.stderr)  # as something else
-            return 1
-        if os.environ.get("SMCOSIM_DEBUG"):
-            raise
-        first = str(exc).splitlines()[0] if str(exc) else ""
-        print(f"internal error ({type(exc).__name__}): {first} - please report it; set "
-              f"SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
+    except OSError as exc:
+        if exc.errno not in _STORAGE_FULL or STOP.signal is not None:
+            return _internal(exc)
+        print(f"error: {(exc.strerror or 'no space left on device').lower()} writing "
+              f"{exc.filename or 'an output file'}; the files written before it are kept "
+              f"and no partial file is left; free some space (or choose another output "
+              f"folder) and run again", file=sys.stderr)
         return 1
+    except Exception as exc:
+        return _internal(exc)
+
+
+#: OSError numbers of a full disk, an exhausted quota or a file size limit
+_STORAGE_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _internal(exc: Exception) -> int:
+    """A defect of ours: one paragraph, the traceback on request (SMCOSIM_DEBUG=1)."""
+    if STOP.signal is not None:  # the interrupt, raised inside code that re-raised it
+        print(f"interrupted by {STOP.signal}", file=sys.stderr)  # as something else
+        return 1
+    if os.environ.get("SMCOSIM_DEBUG"):
+        raise exc
+    first = str(exc).splitlines()[0] if str(exc) else ""
+    print(f"internal error ({type(exc).__name__}): {first} - please report it; set "
+          f"SMCOSIM_DEBUG=1 for the traceback", file=sys.stderr)
+    return 1
 
 
 def _end_now(code: int) -> None:

@@ -34,11 +34,12 @@ from orchestrator.scenarios.build import build_system, located, recorded_signals
 from orchestrator.stepping.compiled import CompiledSystem
 from orchestrator.output.plots import draw
 from orchestrator.output.progress import advance_to, simulation_bar
+from models.owned_files import Manifest, claim
 from orchestrator.output.outputs import OutputLock
-from orchestrator.output.recording import Recorder
+from orchestrator.output.recording import RESULT_FILES, Recorder
 from orchestrator.output.result import Result
-from orchestrator.output.report import CaseOutcome, Provenance, evaluate_expectations, \
-    stale_mentions, write_report
+from orchestrator.output.report import REPORT_FILES, CaseOutcome, Provenance, \
+    evaluate_expectations, stale_mentions, write_report
 from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, cases, load_scenario
 from orchestrator.stepping.stability import stability_warnings
 from orchestrator.system import System, split_address
@@ -274,8 +275,8 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                  overrides: list[str] | None = None) -> bool:
     """Run every case and write results, metrics.json, metrics.csv, report.md, plots and the
     effective scenario (``scenario.effective.yaml``); True if complete. Every case is built
-    (validated) before the first one runs; results of an earlier run in ``out`` are removed
-    first; a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
+    (validated) before the first one runs; the files of an earlier run in ``out`` are
+    removed first (:func:`replace_earlier_run`: smcosim's own only); a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
     ``--set`` texts the scenario was loaded with (listed in the report). The run holds the
     lock of ``out`` (:class:`orchestrator.output.outputs.OutputLock`)."""
     built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
@@ -302,7 +303,8 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     units: dict[str, str] = {}
     for _, _, case, system in built:
         units = metric_units(case, system) | units
-    with OutputLock(out):  # a second run on the same folder stops here (exit code 2)
+    with OutputLock(out) as lock:  # a second run on the same folder stops here (exit code 2)
+        replace_earlier_run(lock.manifest, out, scenario, [(row, col) for row, col, *_ in built])
         return _run_cases(scenario, sources, folder, out, progress, built, warnings, units,
                           overrides)
 
@@ -313,9 +315,6 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     """The cases, plots and report of :func:`run_scenario` (under the folder's lock)."""
     outcomes: list[CaseOutcome] = []
     results: dict[tuple[str, str], Any] = {}
-    stale = clear_previous_run(out)
-    if stale:
-        print(f"note: {out}: removed {stale} case folder(s) of an earlier run", file=sys.stderr)
     for k, (row, col, case, system) in enumerate(built, 1):
         label = " / ".join(p for p in (row, col) if p) or scenario.name
         display = f"case {k}/{len(built)} {label}" if len(built) > 1 else label
@@ -342,20 +341,30 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     return all(o.complete for o in outcomes)
 
 
-def clear_previous_run(out: pathlib.Path) -> int:
-    """Remove what an earlier run wrote into ``out`` (results/, plots/, report files), so that
-    no stale case mixes with the new ones; returns the number of case folders removed."""
-    import shutil
-    removed = 0
-    results = out / "results"
-    if results.is_dir():
-        removed = sum(1 for p in results.iterdir() if p.is_dir())
-        shutil.rmtree(results)
-    if (out / "plots").is_dir():
-        shutil.rmtree(out / "plots")
-    for name in ("report.md", "metrics.json", "metrics.csv", "scenario.effective.yaml"):
-        (out / name).unlink(missing_ok=True)
-    return removed
+def replace_earlier_run(manifest: Manifest, out: pathlib.Path, scenario: Scenario,
+                        labels: list[tuple[str, str]]) -> None:
+    """Remove the files an earlier smcosim run wrote into ``out`` (results/, plots/, report
+    files: those of its manifest, unchanged since), so that no stale case mixes with the new
+    ones; then InputError when a file this run writes is there and is not smcosim's (the
+    user's files stay, whatever their names)."""
+    removed, kept = manifest.remove_own(out)
+    cases = {pathlib.PurePosixPath(r).parts[1] for r in removed if r.startswith("results/")
+             and len(pathlib.PurePosixPath(r).parts) > 2}
+    gone = [c for c in cases if not (out / "results" / c).exists()]
+    if gone:
+        print(f"note: {out}: removed {len(gone)} case folder(s) of an earlier run",
+              file=sys.stderr)
+    for rel in kept:
+        print(f"note: kept {manifest.folder / rel}: changed since smcosim wrote it",
+              file=sys.stderr)
+    columns = list(dict.fromkeys(col for _, col in labels))
+    plots = [out / "plots" / (f"{p.name}.png" if len(columns) == 1 else
+                              f"{p.name}_{slug(col)}.png")
+             for p in scenario.plots for col in columns]
+    results = [out / "results" / slug(" / ".join(p for p in (row, col) if p) or
+                                      scenario.name) / name
+               for row, col in labels for name in RESULT_FILES]
+    claim([out / name for name in REPORT_FILES] + plots + results)
 
 
 def _reference(scenario: Scenario, plot: Any) -> tuple[np.ndarray, np.ndarray] | None:

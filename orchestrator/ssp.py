@@ -50,9 +50,10 @@ from lxml import etree
 
 from models import strict_json, units as unit_lib
 from models.errors import InputError
+from models.owned_files import written
 from orchestrator.scenarios.build import build_system
 from orchestrator.stepping.components import BlockSpec
-from orchestrator.output.outputs import temporary_name
+from orchestrator.output.outputs import OutputLock
 from orchestrator.scenarios.schema import Scenario, SourceMap, cases
 from orchestrator.system import System
 
@@ -244,15 +245,10 @@ def export_ssp(scenario: Scenario, folder: pathlib.Path, path: str | os.PathLike
         exported = _export_fmus(system, scenario, folder, work)
         ssd = ssd_document(scenario, system, exported)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temporary_name(path)
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr(SSD_NAME, ssd)
-                for member in sorted(set(exported.values())):
-                    zf.write(work / member, member)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with written(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr(SSD_NAME, ssd)
+            for member in sorted(set(exported.values())):
+                zf.write(work / member, member)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return path
@@ -319,14 +315,12 @@ def _member(zf: zipfile.ZipFile, name: str, what: str) -> bytes:
 
 
 def _extract(zf: zipfile.ZipFile, member: str, target: pathlib.Path, what: str) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.part")
     try:
-        with zf.open(member.removeprefix("./")) as src, open(tmp, "wb") as dst:
+        with written(target) as tmp, zf.open(member.removeprefix("./")) as src, \
+                open(tmp, "wb") as dst:
             shutil.copyfileobj(src, dst)
     except KeyError:
         raise InputError(f"{what}: the archive has no member '{member}'") from None
-    os.replace(tmp, target)
 
 
 # ----------------------------------------------------------------------------- import
@@ -612,25 +606,34 @@ def import_ssp(path: str | os.PathLike, scenario_path: str | os.PathLike,
     with open_archive(path, max_bytes=max_bytes) as zf:
         ssp = read_ssp(zf, what)
         fmu_dir = scenario_path.parent / f"{scenario_path.stem}_fmus"
-        fmu_paths, done = {}, {}
-        for name, comp in ssp.components.items():
-            member = comp.source.removeprefix("./")
-            if member not in done:
-                target = fmu_dir / f"{_identifier(pathlib.PurePosixPath(member).stem)}.fmu"
-                _extract(zf, member, target, f"{what}: component '{name}'")
-                done[member] = target
-            fmu_paths[name] = os.path.relpath(done[member], scenario_path.parent)
+        with OutputLock(fmu_dir, f"-o {scenario_path}: FMU folder") as lock:
+            lock.manifest.remove_own(fmu_dir)  # the FMUs of an earlier import
+            fmu_paths = _extract_fmus(zf, ssp, fmu_dir, scenario_path, what)
     data = scenario_data(ssp, fmu_paths)
     try:
         Scenario.model_validate(data)
     except ValueError as exc:
         raise InputError(f"{what}: the imported system is not a valid scenario: {exc}") \
             from None
-    tmp = scenario_path.with_name(f".{scenario_path.name}.part")
-    tmp.write_text(f"# imported from {path.name} by smcosim import-ssp\n"
-                   + yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
-    os.replace(tmp, scenario_path)
+    with written(scenario_path) as tmp:
+        tmp.write_text(f"# imported from {path.name} by smcosim import-ssp\n"
+                       + yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
     return scenario_path
+
+
+def _extract_fmus(zf: zipfile.ZipFile, ssp: "SspSystem", fmu_dir: pathlib.Path,
+                  scenario_path: pathlib.Path, what: str) -> dict[str, str]:
+    """Extract each component's FMU into ``fmu_dir`` (one file per archive member); returns
+    each component's FMU path relative to the scenario's folder."""
+    fmu_paths, done = {}, {}
+    for name, comp in ssp.components.items():
+        member = comp.source.removeprefix("./")
+        if member not in done:
+            target = fmu_dir / f"{_identifier(pathlib.PurePosixPath(member).stem)}.fmu"
+            _extract(zf, member, target, f"{what}: component '{name}'")
+            done[member] = target
+        fmu_paths[name] = os.path.relpath(done[member], scenario_path.parent)
+    return fmu_paths
 
 
 __all__ = ["export_ssp", "import_ssp", "read_ssp", "open_archive", "ssd_document",

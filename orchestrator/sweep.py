@@ -64,7 +64,8 @@ from orchestrator.scenarios.build import build_system
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.output.formats import column_label
 from orchestrator.stepping.master import Interrupted
-from orchestrator.output.outputs import OutputLock, temporary_name
+from models.owned_files import Manifest, save_png, written
+from orchestrator.output.outputs import OutputLock
 from orchestrator.runner import INTERRUPTED, metric_units, run_case, slug
 from orchestrator.scenarios.schema import Scenario, SourceMap, apply_overrides, cases, parse_scalar
 from orchestrator.system import System
@@ -461,15 +462,13 @@ class SweepTable:
 
     def write_csv(self, path: pathlib.Path) -> pathlib.Path:
         """CSV with a ``name [unit]`` header."""
-        tmp = temporary_name(path)
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+        with written(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow([column_label(c, self.units.get(c, "")) for c in self.columns])
             for row in self.rows:
                 writer.writerow(["" if row.get(c) is None else
                                  (repr(row[c]) if isinstance(row[c], float) else row[c])
                                  for c in self.columns])
-        tmp.replace(path)
         return path
 
     def write_parquet(self, path: pathlib.Path) -> pathlib.Path:
@@ -488,9 +487,8 @@ class SweepTable:
             arrays.append(arr)
             fields.append(pa.field(name, arr.type,
                                    metadata={"unit": self.units.get(name, "")}))
-        tmp = path.with_name(f".{path.stem}.part{path.suffix}")
-        pq.write_table(pa.Table.from_arrays(arrays, schema=pa.schema(fields)), tmp)
-        tmp.replace(path)
+        with written(path) as tmp:
+            pq.write_table(pa.Table.from_arrays(arrays, schema=pa.schema(fields)), tmp)
         return path
 
 
@@ -575,11 +573,7 @@ def plot_metrics(table: SweepTable, spec: SweepSpec, metric_names: list[str],
             ax.legend(fontsize=7, loc="best")
         fig.tight_layout()
         path = folder / f"{slug(metric)}.png"
-        tmp = path.with_name(f".{path.stem}.part.png")
-        fig.savefig(tmp, dpi=100)
-        plt.close(fig)
-        tmp.replace(path)
-        drawn.append(path)
+        drawn.append(save_png(fig, path, dpi=100))
     return drawn
 
 
@@ -635,8 +629,8 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
     check_grid_values(scenario, spec, pathlib.Path(folder).resolve())
     scratch = tempfile.mkdtemp(prefix="smcosim-sweep-")  # the points' temporary files
     try:
-        with OutputLock(out):
-            return _run_sweep(scenario, pathlib.Path(folder).resolve(), spec,
+        with OutputLock(out) as lock:
+            return _run_sweep(lock.manifest, scenario, pathlib.Path(folder).resolve(), spec,
                               pathlib.Path(out), workers, scheduler, retry_failed,
                               keep_results, plots, on_point, scratch, on_total,
                               list(files))
@@ -644,9 +638,9 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pathlib.Path,
-               workers: int, scheduler: Any, retry_failed: bool, keep_results: bool,
-               plots: bool, on_point: Callable[[dict], None] | None,
+def _run_sweep(manifest: Manifest, scenario: Scenario, folder: pathlib.Path,
+               spec: SweepSpec, out: pathlib.Path, workers: int, scheduler: Any,
+               retry_failed: bool, keep_results: bool, plots: bool, on_point: Callable[[dict], None] | None,
                scratch: str, on_total: Callable[[int], None] | None,
                files: list[str]) -> SweepOutcome:
     """:func:`run_sweep` under the lock of ``out``."""
@@ -700,8 +694,7 @@ def _run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: p
     failed = sum(1 for r in records.values() if r["status"] == "failed")
     stem, stale = ("table.incomplete", "table") if stop is not None else \
         ("table", "table.incomplete")
-    for suffix in (".csv", ".parquet"):
-        (out / f"{stale}{suffix}").unlink(missing_ok=True)
+    manifest.remove_own(out, [f"{stale}{suffix}" for suffix in (".csv", ".parquet")])
     table.write_csv(out / f"{stem}.csv")
     try:
         if stop is None:  # after an interrupt the CSV only: end at once

@@ -27,6 +27,7 @@ from models.design import cases  # noqa: E402
 from models.design.energy import EnergyCoefficients, energy_coefficients, gain_relation  # noqa: E402
 from models.design.root_locus import plot_root_locus  # noqa: E402
 from models.errors import InputError  # noqa: E402
+from models.owned_files import save_png, written  # noqa: E402
 from models.strict_json import write_json  # noqa: E402
 
 #: The thesis's plants, with checks of their own in :mod:`models.design.cases`, in the order a
@@ -96,7 +97,8 @@ class DesignReport:
         folder.mkdir(parents=True, exist_ok=True)
         md, js = folder / "design_report.md", folder / "design_report.json"
         self.files += [str(f) for f in (md, js) if str(f) not in self.files]
-        md.write_text(self.markdown())
+        with written(md) as tmp:
+            tmp.write_text(self.markdown())
         write_json(js, self.to_json())
         return [str(md), str(js)]
 
@@ -276,6 +278,4 @@ def phase_portrait(coeffs: EnergyCoefficients, slope: float, path: str | pathlib
     ax.set_title(f"{coeffs.block}: switched law, k = {k:.4g}")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return str(path)
+    return str(save_png(fig, path, dpi=110))

@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from models.errors import InputError  # noqa: E402
+from models.owned_files import save_png  # noqa: E402
 
 
 ASYMPTOTIC, MARGINAL, UNSTABLE = "asymptotically stable", "marginally stable", "unstable"
@@ -191,6 +192,5 @@ def plot_root_locus(locus: RootLocus, path: str, title: str) -> str:
     ax.set_ylabel("Im (1/s)")
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_png(fig, path, dpi=110)
     return path

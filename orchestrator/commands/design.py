@@ -20,6 +20,7 @@ from models.design.report import THESIS_PLANTS, DesignReport, design_report
 from models.errors import InputError
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
 from orchestrator.design.workflow import run_design
+from orchestrator.output.outputs import OutputLock
 
 HELP = "energy-based SMC design of the scenario's plant: derive, synthesise, verify"
 
@@ -49,6 +50,16 @@ def run(args: argparse.Namespace) -> int:
     """Build the report of the scenario's plant."""
     scenario, sources, folder = load_from_args(args)
     out = pathlib.Path(args.out or pathlib.Path("build") / "design" / scenario.name)
+    with OutputLock(out, "--out"):  # another command writing there: exit code 2
+        report = _report(args, scenario, sources, folder, out)
+    print(strict_json.dumps(report.to_json()) if args.json
+          else report.markdown())
+    return 0
+
+
+def _report(args: argparse.Namespace, scenario, sources, folder: pathlib.Path,
+            out: pathlib.Path) -> DesignReport:
+    """The design report, its files written into ``out``."""
     if scenario.design is not None:
         outcome = run_design(scenario, sources, folder, args.scenario, args.overrides, out,
                              verify=not args.no_run)
@@ -61,16 +72,13 @@ def run(args: argparse.Namespace) -> int:
         report.workflow = outcome.describe()
         report.files.append(outcome.override_file)
         report.write(out)
-    else:
-        plants = sorted(((n, c) for n, c in scenario.components.items()
-                         if c.block in THESIS_PLANTS),
-                        key=lambda item: THESIS_PLANTS.index(item[1].block))
-        if not plants:
-            raise InputError(f"{args.scenario}: no 'design:' section and no thesis plant "
-                             f"({', '.join(THESIS_PLANTS)}); add a design: section naming "
-                             "the plant component, the sliding coordinate, its rate and the "
-                             "input (see the README)")
-        report = _thesis_report(scenario, plants[0][0], out)
-    print(strict_json.dumps(report.to_json()) if args.json
-          else report.markdown())
-    return 0
+        return report
+    plants = sorted(((n, c) for n, c in scenario.components.items()
+                     if c.block in THESIS_PLANTS),
+                    key=lambda item: THESIS_PLANTS.index(item[1].block))
+    if not plants:
+        raise InputError(f"{args.scenario}: no 'design:' section and no thesis plant "
+                         f"({', '.join(THESIS_PLANTS)}); add a design: section naming "
+                         "the plant component, the sliding coordinate, its rate and the "
+                         "input (see the README)")
+    return _thesis_report(scenario, plants[0][0], out)

@@ -40,6 +40,7 @@ from models.design.linearize import StateSpace, linearize
 from models.design.root_locus import classify, plot_root_locus
 from models.errors import InputError
 from models.strict_json import write_json
+from orchestrator.output.outputs import OutputLock
 from orchestrator.scenarios.build import build_system, located
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
 from orchestrator.stepping.fusion import fuse
@@ -322,33 +323,35 @@ def run(args: argparse.Namespace) -> int:
             ss = StateSpace(A, B, C, D, tuple(fused.state_names), tuple(fused.input_names),
                             tuple(fused.output_names))
     out = pathlib.Path(args.out or pathlib.Path("build") / "linearize" / scenario.name)
-    out.mkdir(parents=True, exist_ok=True)
-    damping = ss.damping()
-    result = ss.describe() | point | {
-        "verdict": classify(ss.A) if ss.A.size else "no states",
-        "damping": [{"pole": [d["pole"].real, d["pole"].imag], "wn": d["wn"],
-                     "zeta": d["zeta"]} for d in damping]}
-    what = args.component or (f"{args.input_point} -> {', '.join(ss.outputs)}"
-                              if args.input_point else scenario.name)
-    print(f"{what}: {len(ss.states)} states, {result['verdict']}; {describe_point(point)}")
-    for d in damping:
-        zeta = "- (a pole at the origin)" if d["wn"] == 0 else f"{d['zeta']:.4g}"
-        print(f"  pole {d['pole'].real:+.5g} {d['pole'].imag:+.5g}j  wn {d['wn']:.5g} rad/s  "
-              f"zeta {zeta}")
-    if args.root_locus:
-        lo, hi = sweep_range
-        t, x, z = operating  # the point of the poles printed above
-        locus = fused_gain_sweep(fused, args.root_locus, x=x, z=z, t=t).locus(
-            np.linspace(lo, hi, args.points))
-        title = (f"{scenario.name}{f', case {args.case}' if args.case else ''}: poles over "
-                 f"{args.root_locus}")
-        result["root_locus"] = locus.describe() | {"title": title, "values": [
-            float(v) for v in locus.values], "poles": [[[float(p.real), float(p.imag)]
-                                                        for p in row] for row in locus.poles]}
-        result["root_locus"]["plot"] = plot_root_locus(locus, str(out / "root_locus.png"),
-                                                       title)
-        bounds = ", ".join(f"{b:.6g}" for b in locus.boundaries) or "none in the range"
-        print(f"  stability boundaries of {args.root_locus}: {bounds}")
-    write_json(out / "linearization.json", result)
-    print(f"  written {out / 'linearization.json'}")
-    return 0
+    with OutputLock(out, "--out") as lock:  # another command writing there: exit code 2
+        if not args.root_locus:  # an earlier run's figure would not match this run's file
+            lock.manifest.remove_own(out, ["root_locus.png"])
+        damping = ss.damping()
+        result = ss.describe() | point | {
+            "verdict": classify(ss.A) if ss.A.size else "no states",
+            "damping": [{"pole": [d["pole"].real, d["pole"].imag], "wn": d["wn"],
+                         "zeta": d["zeta"]} for d in damping]}
+        what = args.component or (f"{args.input_point} -> {', '.join(ss.outputs)}"
+                                  if args.input_point else scenario.name)
+        print(f"{what}: {len(ss.states)} states, {result['verdict']}; {describe_point(point)}")
+        for d in damping:
+            zeta = "- (a pole at the origin)" if d["wn"] == 0 else f"{d['zeta']:.4g}"
+            print(f"  pole {d['pole'].real:+.5g} {d['pole'].imag:+.5g}j  wn {d['wn']:.5g} rad/s  "
+                  f"zeta {zeta}")
+        if args.root_locus:
+            lo, hi = sweep_range
+            t, x, z = operating  # the point of the poles printed above
+            locus = fused_gain_sweep(fused, args.root_locus, x=x, z=z, t=t).locus(
+                np.linspace(lo, hi, args.points))
+            title = (f"{scenario.name}{f', case {args.case}' if args.case else ''}: poles over "
+                     f"{args.root_locus}")
+            result["root_locus"] = locus.describe() | {"title": title, "values": [
+                float(v) for v in locus.values], "poles": [[[float(p.real), float(p.imag)]
+                                                            for p in row] for row in locus.poles]}
+            result["root_locus"]["plot"] = plot_root_locus(locus, str(out / "root_locus.png"),
+                                                           title)
+            bounds = ", ".join(f"{b:.6g}" for b in locus.boundaries) or "none in the range"
+            print(f"  stability boundaries of {args.root_locus}: {bounds}")
+        write_json(out / "linearization.json", result)
+        print(f"  written {out / 'linearization.json'}")
+        return 0

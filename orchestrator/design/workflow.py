@@ -32,6 +32,7 @@ from models.design.workflow import (DesignPoint, SurfaceDesign, actuator_limit, 
                                     input_unit_notes, plant_formula, quantity_at,
                                     surface_sensitivity, synthesise)
 from models.errors import InputError
+from models.owned_files import written
 from orchestrator.output import metrics
 from orchestrator.scenarios.build import build_system, signal_exists
 from orchestrator.stepping.components import BlockSpec
@@ -566,8 +567,9 @@ def write_override_file(scenario: Scenario, scenario_path: str | pathlib.Path,
               "description": f"design point synthesised by smcosim design from {scenario.name}",
               "matrix": None, "expectations": []}
     path = out / "design_point.yaml"
-    path.write_text("# written by smcosim design; run it with smcosim run\n"
-                    + yaml.safe_dump(header | data, sort_keys=False))
+    with written(path) as tmp:
+        tmp.write_text("# written by smcosim design; run it with smcosim run\n"
+                       + yaml.safe_dump(header | data, sort_keys=False))
     return str(path)
 
 

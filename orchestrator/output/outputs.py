@@ -7,9 +7,10 @@ unique temporary names.
 * :func:`output_folder` / :func:`output_file` - the folder or file the user named with ``-o``
   is usable (not a file where a folder is wanted, not a folder where a file is wanted,
   writable), else an :class:`InputError` naming it.
-* :func:`temporary_name` (of :mod:`models.strict_json`) - ``NAME.<pid>-<random>.part`` next to
-  the file it becomes: two writers never share a temporary file, and a killed writer leaves
-  only ``*.part`` names.
+* :func:`written` / :func:`temporary_name` (of :mod:`models.owned_files`) - files are
+  written under ``NAME.<pid>-<random>.part`` next to the file they become and renamed: two
+  writers never share a temporary file, and only smcosim's own files (those listed in the
+  folder's manifest ``.smcosim-files.json``, unchanged since) are ever replaced or removed.
 """
 from __future__ import annotations
 
@@ -18,8 +19,9 @@ import fcntl
 import os
 import pathlib
 
+from models import owned_files
 from models.errors import InputError
-from models.strict_json import temporary_name  # noqa: F401 - re-exported for the writers
+from models.owned_files import Manifest, temporary_name, written  # noqa: F401 - for writers
 
 LOCK_NAME = ".smcosim.lock"
 
@@ -61,12 +63,15 @@ class OutputLock:
 
     The folder is created first (:func:`output_folder`). Entering raises :class:`InputError`
     when another process holds the lock; the message names the folder and that process.
+    While held, files written into the folder are listed in :attr:`manifest` (the folder's
+    own, or the one of an enclosing folder this process holds).
     """
 
     def __init__(self, folder: str | os.PathLike, option: str = "-o"):
         self.folder = pathlib.Path(folder)
         self.option = option
         self._fd: int | None = None
+        self.manifest: Manifest | None = None
 
     def __enter__(self) -> "OutputLock":
         output_folder(self.folder, self.option)
@@ -90,9 +95,13 @@ class OutputLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._fd = fd
+        self.manifest = owned_files.hold(self.folder)
         return self
 
     def __exit__(self, *exc_info) -> None:
+        if self.manifest is not None:
+            owned_files.release(self.manifest)
+            self.manifest = None
         if self._fd is not None:
             os.close(self._fd)  # closing releases the lock; the file stays (no unlink race)
             self._fd = None

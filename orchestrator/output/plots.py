@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from models.owned_files import save_png  # noqa: E402
 from orchestrator.scenarios.schema import Plot  # noqa: E402
 
 
@@ -247,8 +248,4 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
     folder.mkdir(parents=True, exist_ok=True)
     fig = figure(spec, results, reference, slopes)
     path = folder / f"{spec.name}.png"
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_png(fig, path, dpi=110, bbox_inches="tight")

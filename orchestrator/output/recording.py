@@ -17,11 +17,14 @@ failure; they are cut to the rows in memory first, so that both hold the same ro
 Ctrl-C came between the writes of a row). JSON files are written to a temporary name and
 renamed, as strict JSON (:mod:`models.strict_json`: NaN/Infinity as null).
 The recorder holds the lock of its folder (:class:`orchestrator.output.outputs.OutputLock`) from its
-start to :meth:`Recorder.close`, and removes the result files of an earlier run there first, so
-the folder never mixes two runs.
+start to :meth:`Recorder.close`, and removes the result files of an earlier smcosim run there
+first, so the folder never mixes two runs; a file of those names that smcosim did not write
+(:mod:`models.owned_files`) stops it at once with an InputError and stays. An OSError while
+writing (a full disk) removes the ``*.part`` files and names the file.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import os
@@ -33,13 +36,14 @@ from typing import Sequence
 
 import numpy as np
 
+from models.owned_files import claim, naming, place
 from models.strict_json import read_json, write_json
 from orchestrator.output.outputs import OutputLock, temporary_name
 from orchestrator.output.result import Result
 
 _FLUSH_ROWS = 1000
 #: files of one recorded run (removed when a new run starts in the folder)
-_RESULT_FILES = ("results.csv", "results.bin", "results.bin.json", "results.incomplete.csv",
+RESULT_FILES = ("results.csv", "results.bin", "results.bin.json", "results.incomplete.csv",
                  "results.incomplete.bin", "results.incomplete.bin.json", "metadata.json",
                  "results.strings.csv", "results.strings.incomplete.csv")
 
@@ -105,8 +109,8 @@ class Recorder:
 
     def _open_files(self) -> None:
         """Remove an earlier run's files, open the .part files, write the CSV header."""
-        for name in _RESULT_FILES:
-            (self.directory / name).unlink(missing_ok=True)
+        self._lock.manifest.remove_own(self.directory, RESULT_FILES)
+        claim([self.directory / name for name in RESULT_FILES])
         self._csv_sizes: list[int] = []
         self._csv = open(self._parts["csv"], "w", encoding="utf-8")
         self._bin = open(self._parts["bin"], "wb")
@@ -131,17 +135,24 @@ class Recorder:
                 self._text.flush()
         self._texts.append(row)
 
+    def _named(self, exc: OSError) -> OSError:
+        """An OSError of the streamed files (a full disk), naming them."""
+        return naming(exc, self.directory / "results.csv (.bin)")
+
     def write(self, t: float, values: Sequence[float]) -> None:
         """Append the row at time ``t`` s."""
         row = [float(t)] + [float(v) for v in values]
         if self._csv is not None:
             line = _csv_line(row)
             self._csv_sizes.append(len(line))  # ASCII: characters are bytes
-            self._csv.write(line)
-            self._bin.write(np.asarray(row, dtype="<f8").tobytes())
-            if (self._count + 1) % _FLUSH_ROWS == 0:
-                self._csv.flush()
-                self._bin.flush()
+            try:
+                self._csv.write(line)
+                self._bin.write(np.asarray(row, dtype="<f8").tobytes())
+                if (self._count + 1) % _FLUSH_ROWS == 0:
+                    self._csv.flush()
+                    self._bin.flush()
+            except OSError as exc:
+                raise self._named(exc) from None
         self._rows.append(row)  # one append: a row is in memory entirely or not at all
         self._count += 1
 
@@ -152,10 +163,13 @@ class Recorder:
         if self._csv is not None:
             lines = [_csv_line(r) for r in block.tolist()]
             self._csv_sizes.extend([len(line) for line in lines])  # one call: all or none
-            self._csv.writelines(lines)
-            self._bin.write(block.astype("<f8").tobytes())
-            self._csv.flush()
-            self._bin.flush()
+            try:
+                self._csv.writelines(lines)
+                self._bin.write(block.astype("<f8").tobytes())
+                self._csv.flush()
+                self._bin.flush()
+            except OSError as exc:
+                raise self._named(exc) from None
         if self._rows:
             self._blocks.append(np.array(self._rows, dtype=float))
         self._blocks, self._rows = self._blocks + [block], []  # one assignment: all or nothing
@@ -198,14 +212,17 @@ class Recorder:
     def discard(self) -> None:
         """Remove the files of a run that was refused (bad input) and release the folder."""
         if self._lock is not None:
-            for handle in (self._csv, self._bin, self._text):
-                if handle is not None:
-                    handle.close()
-            for part in self._parts.values():
-                part.unlink(missing_ok=True)
-            self._csv = self._bin = self._text = None
-            self._lock.__exit__(None, None, None)
-            self._lock = None
+            try:
+                for handle in (self._csv, self._bin, self._text):
+                    if handle is not None:
+                        with contextlib.suppress(OSError):  # a full disk: unflushed rows
+                            handle.close()
+            finally:
+                for part in self._parts.values():
+                    part.unlink(missing_ok=True)
+                self._csv = self._bin = self._text = None
+                self._lock.__exit__(None, None, None)
+                self._lock = None
 
     def close(self, complete: bool, extra: dict | None = None) -> Result:
         """Finish the files (renamed complete or incomplete) and return the result."""
@@ -219,24 +236,34 @@ class Recorder:
                         dict(zip(self.names, self.units)), complete, meta,
                         {n: [row[j + 1] for row in texts] for j, n in enumerate(self.strings)})
         if self._csv is not None:
-            if not complete:
-                self._cut(len(table))
-            self._csv.close()
-            self._bin.close()
-            stem = "results" if complete else "results.incomplete"
-            os.replace(self._parts["csv"], self.directory / f"{stem}.csv")
-            os.replace(self._parts["bin"], self.directory / f"{stem}.bin")
-            if self._text is not None:
-                self._text.close()
-                self._text = None
-                os.replace(self._parts["strings.csv"], self.directory /
-                           ("results.strings.csv" if complete else
-                            "results.strings.incomplete.csv"))
-            write_json(self.directory / f"{stem}.bin.json",
-                       {"columns": ["time"] + self.names, "units": ["s"] + self.units,
-                        "dtype": "<f8", "rows": len(table), "complete": complete})
-            write_json(self.directory / "metadata.json", meta)
+            try:
+                self._finish(complete, meta, len(table))
+            except BaseException:  # e.g. a full disk: no .part file stays
+                self.discard()
+                raise
             self._csv = self._bin = None
             self._lock.__exit__(None, None, None)
             self._lock = None
         return result
+
+    def _finish(self, complete: bool, meta: dict, rows: int) -> None:
+        """Close the .part files and put them and the JSON files in place."""
+        if not complete:
+            self._cut(rows)
+        stem = "results" if complete else "results.incomplete"
+        names = {"csv": f"{stem}.csv", "bin": f"{stem}.bin",
+                 "strings.csv": "results.strings.csv" if complete else
+                 "results.strings.incomplete.csv"}
+        for key, handle in (("csv", self._csv), ("bin", self._bin), ("strings.csv", self._text)):
+            if handle is None:
+                continue
+            try:
+                handle.close()
+            except OSError as exc:
+                raise naming(exc, self.directory / names[key]) from None
+            place(self._parts[key], self.directory / names[key])
+        self._text = None
+        write_json(self.directory / f"{stem}.bin.json",
+                   {"columns": ["time"] + self.names, "units": ["s"] + self.units,
+                    "dtype": "<f8", "rows": rows, "complete": complete})
+        write_json(self.directory / "metadata.json", meta)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from models import strict_json
+from models.owned_files import written
 from orchestrator.output.formats import column_label
 from orchestrator.scenarios.schema import Expectation, Scenario
 
@@ -280,6 +281,10 @@ def discussion(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
     return notes + list(scenario.notes)
 
 
+#: the files :func:`write_report` writes into the output folder
+REPORT_FILES = ("metrics.json", "metrics.csv", "scenario.effective.yaml", "report.md")
+
+
 def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOutcome],
                  expectations: list[ExpectationResult], plots: list[pathlib.Path],
                  metadata: dict, provenance: Provenance | None = None
@@ -372,7 +377,6 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
 
 
 def _atomic_write(path: pathlib.Path, text: str) -> pathlib.Path:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    with written(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path
