@@ -29,8 +29,8 @@ from models import path as path_tables
 from models.errors import InputError, SimulationFailure
 from orchestrator.interrupts import interrupt_of
 from orchestrator.output import metrics as M
-from orchestrator.scenarios.build import build_system, located, recorded_signals, \
-    scenario_warnings, stale_surface_slopes, surface_slope
+from orchestrator.scenarios.build import block_options, build_system, located, \
+    recorded_signals, scenario_warnings, stale_surface_slopes, surface_slope
 from orchestrator.stepping.compiled import CompiledSystem
 from orchestrator.output.plots import draw
 from orchestrator.output.progress import advance_to, simulation_bar
@@ -329,7 +329,7 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         if not outcome.complete and (outcome.error or "").startswith(INTERRUPTED):
             break  # Ctrl-C / SIGTERM: report what ran, run no further case
     plots = _draw_plots(scenario, results, out / "plots",
-                        {(row, col): system for row, col, _, system in built})
+                        {(row, col): system for row, col, _, system in built}, folder)
     expectations = evaluate_expectations(scenario, outcomes)
     metadata = {"scenario": scenario.name, "cases": len(outcomes), "cases_planned": len(built),
                 "wall_time_s": sum(o.wall_time for o in outcomes),
@@ -367,12 +367,13 @@ def replace_earlier_run(manifest: Manifest, out: pathlib.Path, scenario: Scenari
     claim([out / name for name in REPORT_FILES] + plots + results)
 
 
-def _reference(scenario: Scenario, plot: Any) -> tuple[np.ndarray, np.ndarray] | None:
+def _reference(scenario: Scenario, plot: Any, folder: pathlib.Path
+               ) -> tuple[np.ndarray, np.ndarray] | None:
     """The (x, y) points of the sampled reference path a path plot names (``plot.path``)."""
     comp = scenario.components.get(plot.path) if plot.path else None
     if comp is None or comp.block != "reference_path" or comp.level not in path_tables.TABLES:
         return None
-    table = path_tables.path_table(comp.level, **comp.options)
+    table = path_tables.path_table(comp.level, **block_options(comp, folder))
     return table.x, table.y
 
 
@@ -410,8 +411,8 @@ def _stale_slopes(scenario: Scenario, base: Scenario, folder: pathlib.Path,
 
 
 def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
-                folder: pathlib.Path, systems: dict[tuple[str, str], System]
-                ) -> list[pathlib.Path]:
+                folder: pathlib.Path, systems: dict[tuple[str, str], System],
+                scenario_folder: pathlib.Path) -> list[pathlib.Path]:
     """One figure per plot and matrix column, the column's rows overlaid; a surface slope that
     names a parameter is drawn once per distinct value of the cases' models."""
     columns = list(dict.fromkeys(col for _, col in results))
@@ -425,7 +426,8 @@ def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
             slopes = sorted({surface_slope(plot, systems[row, c]) for row, c in results
                              if c == col} - {None})
             try:
-                drawn.append(draw(spec, overlay, folder, _reference(scenario, plot), slopes))
+                drawn.append(draw(spec, overlay, folder, _reference(scenario, plot, scenario_folder),
+                                  slopes))
             except KeyError:
                 continue  # a signal missing from a failed case's partial result
     return drawn

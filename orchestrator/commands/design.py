@@ -21,6 +21,7 @@ from models.errors import InputError
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
 from orchestrator.design.workflow import run_design
 from orchestrator.output.outputs import OutputLock
+from orchestrator.scenarios.build import block_options
 
 HELP = "energy-based SMC design of the scenario's plant: derive, synthesise, verify"
 
@@ -35,10 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="derive and synthesise only, no closed-loop verification")
 
 
-def _thesis_report(scenario, name: str, out: pathlib.Path | None) -> DesignReport:
+def _thesis_report(scenario, folder: pathlib.Path, name: str, out: pathlib.Path | None
+                   ) -> DesignReport:
     """The thesis's checks of component ``name`` (a thesis plant)."""
     comp = scenario.components[name]
-    plant = registry.create(comp.block, comp.level, **comp.options)
+    plant = registry.create(comp.block, comp.level, **block_options(comp, folder))
     if comp.block == "tracked_vehicle" and "omega_z" not in plant.names("states"):
         plant = registry.create("tracked_vehicle", "skid_dynamic")  # the level with inertia
     controller = scenario.components.get("controller")
@@ -65,7 +67,7 @@ def _report(args: argparse.Namespace, scenario, sources, folder: pathlib.Path,
                              verify=not args.no_run)
         comp = scenario.components[scenario.design.plant]
         if comp.block in THESIS_PLANTS:
-            report = _thesis_report(scenario, scenario.design.plant, out)
+            report = _thesis_report(scenario, folder, scenario.design.plant, out)
             report.checks = outcome.checks + report.checks
         else:
             report = DesignReport(comp.block or comp.fmu, outcome.checks)
@@ -81,4 +83,4 @@ def _report(args: argparse.Namespace, scenario, sources, folder: pathlib.Path,
                          f"({', '.join(THESIS_PLANTS)}); add a design: section naming "
                          "the plant component, the sliding coordinate, its rate and the "
                          "input (see the README)")
-    return _thesis_report(scenario, plants[0][0], out)
+    return _thesis_report(scenario, folder, plants[0][0], out)

@@ -71,6 +71,7 @@ def _from_block(args: argparse.Namespace):
 
 
 def _from_scenario(args: argparse.Namespace):
+    from orchestrator.scenarios.build import block_options
     from orchestrator.scenarios.schema import load_scenario
 
     if not args.component:
@@ -79,7 +80,7 @@ def _from_scenario(args: argparse.Namespace):
     if args.level:
         raise InputError("smcosim export: --level belongs to the block form; the scenario "
                          "names the component's level")
-    scenario, _, _ = load_scenario(args.target, args.values)
+    scenario, _, folder = load_scenario(args.target, args.values)
     if args.component not in scenario.components:
         raise InputError(f"{args.target}: no component '{args.component}'; components are "
                          f"{sorted(scenario.components)}")
@@ -88,7 +89,7 @@ def _from_scenario(args: argparse.Namespace):
         raise InputError(f"{args.target}: component '{args.component}' is already an FMU "
                          f"({comp.fmu}); only block components can be exported")
     try:
-        block = registry.create(comp.block, comp.level, **comp.options)
+        block = registry.create(comp.block, comp.level, **block_options(comp, folder))
     except registry.UnknownBlockError as exc:
         raise InputError(f"{args.target}: component '{args.component}': {exc}") from None
     except TypeError as exc:

@@ -41,7 +41,7 @@ from models.design.root_locus import classify, plot_root_locus
 from models.errors import InputError
 from models.strict_json import write_json
 from orchestrator.output.outputs import OutputLock
-from orchestrator.scenarios.build import build_system, located
+from orchestrator.scenarios.build import block_options, build_system, located
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
 from orchestrator.stepping.fusion import fuse
 from orchestrator.design.linearization import fused_gain_sweep, interconnected_state_space
@@ -218,7 +218,7 @@ def _component(scenario, sources, folder: pathlib.Path, name: str, at: str):
         return ss, {"start_residual": r, "equilibrium_residual": r, "distance": 0.0,
                     "start_is_equilibrium": r <= 1e-9, "equilibrium_found": r <= 1e-9,
                     "search": FMU_START, "method": lin.method}
-    block = registry.create(comp.block, comp.level, **comp.options).with_values(
+    block = registry.create(comp.block, comp.level, **block_options(comp, folder)).with_values(
         dict(comp.parameters) | dict(comp.start))
     ss0 = linearize(block)
     f = ca.Function("f", [block.x], [ca.substitute(

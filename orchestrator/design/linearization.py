@@ -98,6 +98,7 @@ def interconnected_state_space(scenario, folder, perturb: str | None = None,
     from models import registry
     from models.design.linearize import linearize
     from orchestrator.design.fmu_linearization import linearize_fmu
+    from orchestrator.scenarios.build import block_options
     from orchestrator.scenarios.stimuli import stimulus_block
 
     parts, residual = {}, 0.0
@@ -110,7 +111,8 @@ def interconnected_state_space(scenario, folder, perturb: str | None = None,
                                      lin.outputs)
             residual = max(residual, lin.residual)
         else:
-            block = registry.create(comp.block, comp.level, **comp.options).with_values(
+            block = registry.create(comp.block, comp.level,
+                                    **block_options(comp, folder)).with_values(
                 dict(comp.parameters) | dict(comp.start))
             parts[name] = linearize(block)
             rate = ca.Function("rate", [block.t, block.x, block.z, block.u, block.p],

@@ -10,11 +10,11 @@ from __future__ import annotations
 import contextlib
 import pathlib
 import sys
-from typing import Iterator
+from typing import Any, Iterator
 
 from models.errors import InputError
 from models.units import UnitError
-from orchestrator.scenarios.schema import Plot, Scenario, SourceMap, load_libraries
+from orchestrator.scenarios.schema import Component, Plot, Scenario, SourceMap, load_libraries
 from orchestrator.scenarios.stimuli import stimulus_block
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.system import System, split_address
@@ -35,6 +35,16 @@ def located(sources: SourceMap, path: tuple) -> Iterator[None]:
         raise InputError(f"{where}: key '{key}': {exc}") from None
 
 
+def block_options(comp: Component, folder: pathlib.Path) -> dict[str, Any]:
+    """A block component's options with a relative ``file`` option (e.g. a ``table`` path's
+    CSV) resolved against the scenario's ``folder`` - wherever the options are used (the
+    run, its plots, export, linearize), whatever the working folder."""
+    options = dict(comp.options)
+    if isinstance(options.get("file"), str):
+        options["file"] = str(pathlib.Path(folder) / options["file"])
+    return options
+
+
 def build_system(scenario: Scenario, sources: SourceMap | None = None,
                  folder: pathlib.Path | None = None) -> System:
     """The system a scenario describes: components, stimuli and connections."""
@@ -46,9 +56,7 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
     for name, comp in scenario.components.items():
         with located(sources, ("components", name)):
             if comp.block is not None:
-                options = dict(comp.options)
-                if isinstance(options.get("file"), str):  # a file option: beside the scenario
-                    options["file"] = str(folder / options["file"])
+                options = block_options(comp, folder)
                 tolerances = {k: getattr(comp, k) for k in ("rtol", "atol")
                               if getattr(comp, k) is not None}
                 try:

@@ -112,6 +112,11 @@ class Component(_Strict):
         return self
 
 
+#: what a table stimulus's ``times`` may be (the check and ``smcosim stimuli`` say the same)
+TABLE_TIMES = ("they must not decrease, and a time may be given at most twice (a step: the "
+               "later value holds from that time)")
+
+
 class Stimulus(_Strict):
     """A source signal with one output ``y``: constant, step, ramp, sine or table."""
 
@@ -137,8 +142,7 @@ class Stimulus(_Strict):
                 raise ValueError("a table needs 'times' and 'values' of the same non-zero length")
             if any(b < a for a, b in zip(self.times, self.times[1:])) or any(
                     a == b == c for a, b, c in zip(self.times, self.times[1:], self.times[2:])):
-                raise ValueError("table 'times' must not decrease, and a time may be given at "
-                                 "most twice (a step: the later value holds from that time)")
+                raise ValueError(f"table 'times': {TABLE_TIMES}")
         return self
 
 

@@ -18,7 +18,7 @@ import math
 import casadi as ca
 
 from models.block import Block, BlockBuilder
-from orchestrator.scenarios.schema import Stimulus
+from orchestrator.scenarios.schema import TABLE_TIMES, Stimulus
 
 #: the keys of each stimulus type: key -> (unit, with "U" for the stimulus's ``unit``;
 #: meaning). Every type also takes ``unit`` (the unit U of ``y``, default "1").
@@ -31,7 +31,7 @@ STIMULUS_KEYS: dict[str, dict[str, tuple[str, str]]] = {
              "offset": ("U", "added to y throughout")},
     "sine": {"amplitude": ("U", "amplitude"), "frequency": ("Hz", "frequency, > 0"),
              "phase": ("rad", "phase at t = 0"), "offset": ("U", "mean value")},
-    "table": {"times": ("s", "sample times, strictly increasing"),
+    "table": {"times": ("s", f"sample times; {TABLE_TIMES}"),
               "values": ("U", "y at those times"),
               "interpolation": ("-", "'linear' between samples or 'hold' until the next")},
 }

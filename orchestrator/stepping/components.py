@@ -166,13 +166,19 @@ class ComponentSpec(abc.ABC):
         """A step the component implies by itself (e.g. a purely sampled block), or None."""
         return None
 
+    def step_used(self, default: float | None = None) -> float | None:
+        """The communication step in s the component runs at: its own ``step``, else the one
+        it implies (:attr:`default_step`, e.g. an FMU's DefaultExperiment step), else
+        ``default`` (the run's)."""
+        return self.step or self.default_step or default
+
     @abc.abstractmethod
     def instantiate(self, time_base: TimeBase, step_ticks: int) -> Component:
         """The runtime component."""
 
     def describe(self) -> dict:
-        """JSON-ready description for the run metadata."""
-        return {"name": self.name, "kind": self.kind, "step": self.step}
+        """JSON-ready description for the run metadata (``step``: the step used)."""
+        return {"name": self.name, "kind": self.kind, "step": self.step_used()}
 
 
 # ----------------------------------------------------------------------------- symbolic blocks

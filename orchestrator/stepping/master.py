@@ -96,7 +96,7 @@ def plan(system, stop_time: float, step: float | None = None,
         raise InputError(f"system '{system.name}' has no components")
     seconds: dict[str, float] = {}
     for name, spec in system.components.items():
-        value = spec.step or spec.default_step or step
+        value = spec.step_used(step)
         if value is None:
             raise InputError(f"component '{name}' has no communication step: give step= when "
                              f"adding it or a default step to run()")
