@@ -64,6 +64,7 @@ class Manifest:
             files = {}  # none yet (or unreadable): no file of the folder is taken for ours
         self.files: dict[str, list[int]] = {k: v for k, v in files.items()
                                             if isinstance(v, list) and len(v) == 2}
+        self.disowned: set[str] = set()  # listed, changed since: the user's now
 
     def relative(self, path: str | os.PathLike) -> str | None:
         """``path`` relative to the folder (POSIX), None when it lies outside."""
@@ -84,7 +85,7 @@ class Manifest:
         rel = self.relative(path)
         if rel is None or not os.path.lexists(self.folder / rel) or self.own(rel):
             return
-        changed = rel in self.files
+        changed = rel in self.files or rel in self.disowned
         raise InputError(
             f"{self.folder / rel}: {'changed since smcosim wrote it' if changed else 'not written by smcosim'}"
             f"; smcosim replaces only its own files - move it away or choose another output "
@@ -117,7 +118,8 @@ class Manifest:
                 (self.folder / rel).unlink()
                 removed.append(rel)
             elif os.path.lexists(self.folder / rel):
-                kept.append(rel)  # changed since: the user's now
+                kept.append(rel)
+                self.disowned.add(rel)
             del self.files[rel]
         for rel in removed:
             self._remove_empty(pathlib.PurePosixPath(rel).parent)
