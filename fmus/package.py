@@ -16,6 +16,8 @@ import pathlib
 import tempfile
 import zipfile
 
+from models.owned_files import naming
+
 
 def write_fmu(path: pathlib.Path, model_description: str, binary: pathlib.Path,
               platform_folder: str, model_identifier: str, sources: list[pathlib.Path],
@@ -37,6 +39,9 @@ def write_fmu(path: pathlib.Path, model_description: str, binary: pathlib.Path,
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+    except OSError as exc:  # e.g. a full disk: named, nothing left behind
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise naming(exc, path) from None
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)
         raise

@@ -9,8 +9,10 @@ of every file smcosim put there. Only those files are ever replaced or removed:
   removed (nothing ``*.part`` is left, also on a full disk).
 * :func:`place` refuses (:class:`InputError`, exit code 2) to replace a file that is not
   smcosim's - one the manifest does not list, or one changed since (size or mtime differ):
-  the user's - and records the new file in the manifest at once (written atomically), so
-  that a run killed half-way leaves a manifest naming what it wrote.
+  the user's - and records the new file in the manifest, saved atomically at once or, while
+  many files come (a sweep's points), every :data:`SAVE_INTERVAL` s or so and when the
+  folder is released. A run killed half-way leaves a manifest naming what it wrote (but the
+  last fraction of a second: those files then count as the user's, never removed).
 * :meth:`Manifest.remove_own` removes smcosim's earlier files that are unchanged, and the
   folders left empty by that; everything else in the folder stays.
 
@@ -24,6 +26,7 @@ import json
 import os
 import pathlib
 import threading
+import time
 import uuid
 from typing import Collection, Iterable, Iterator
 
@@ -32,6 +35,8 @@ from models.errors import InputError
 MANIFEST = ".smcosim-files.json"
 #: names smcosim keeps in every folder it holds (lock and manifest), never listed
 BOOKKEEPING = (".smcosim.lock", MANIFEST)
+#: seconds between saves of a manifest while files are recorded (and at the folder's release)
+SAVE_INTERVAL = 0.5
 
 _HELD: list["Manifest"] = []  # folders held by this process, outermost first
 _GUARD = threading.Lock()
@@ -62,9 +67,12 @@ class Manifest:
             files = json.loads(self.path.read_text(encoding="utf-8")).get("files", {})
         except (OSError, ValueError, AttributeError):
             files = {}  # none yet (or unreadable): no file of the folder is taken for ours
-        self.files: dict[str, list[int]] = {k: v for k, v in files.items()
-                                            if isinstance(v, list) and len(v) == 2}
+        self.files: dict[str, list[int]] = {
+            k: v for k, v in files.items() if isinstance(v, list) and len(v) == 2
+            and not k.startswith("/") and ".." not in k.split("/")}  # inside the folder only
         self.disowned: set[str] = set()  # listed, changed since: the user's now
+        self._next_save = 0.0  # time.monotonic() from which a record saves again
+        self._dirty = False
 
     def relative(self, path: str | os.PathLike) -> str | None:
         """``path`` relative to the folder (POSIX), None when it lies outside."""
@@ -85,11 +93,10 @@ class Manifest:
         rel = self.relative(path)
         if rel is None or not os.path.lexists(self.folder / rel) or self.own(rel):
             return
-        changed = rel in self.files or rel in self.disowned
-        raise InputError(
-            f"{self.folder / rel}: {'changed since smcosim wrote it' if changed else 'not written by smcosim'}"
-            f"; smcosim replaces only its own files - move it away or choose another output "
-            f"folder")
+        why = "changed since smcosim wrote it" if rel in self.files or rel in self.disowned \
+            else "not written by smcosim"
+        raise InputError(f"{self.folder / rel}: {why}; smcosim replaces only its own files - "
+                         f"move it away or choose another output folder")
 
     def record(self, path: str | os.PathLike) -> None:
         """List the file at ``path`` as smcosim's own (the manifest is saved)."""
@@ -97,7 +104,9 @@ class Manifest:
         stamp = _stamp(self.folder / rel) if rel is not None else None
         if stamp is not None:
             self.files[rel] = stamp
-            self.save()
+            self._dirty = True
+            if time.monotonic() >= self._next_save:  # many small files (a sweep's points):
+                self.save()  # not one rewrite of the whole list per file
 
     def remove_own(self, folder: str | os.PathLike, names: Collection[str] | None = None
                    ) -> tuple[list[str], list[str]]:
@@ -143,6 +152,7 @@ class Manifest:
 
     def save(self) -> None:
         """Write the manifest atomically."""
+        started = time.monotonic()
         tmp = temporary_name(self.path)
         try:
             tmp.write_text(json.dumps({"files": self.files}, sort_keys=True),
@@ -150,6 +160,13 @@ class Manifest:
             os.replace(tmp, self.path)
         finally:
             tmp.unlink(missing_ok=True)
+        now = time.monotonic()  # a large manifest: saved at most ~5 % of the time
+        self._next_save, self._dirty = now + max(SAVE_INTERVAL, 20 * (now - started)), False
+
+    def flush(self) -> None:
+        """Save the manifest if a file was recorded since the last save."""
+        if self._dirty:
+            self.save()
 
 
 def hold(folder: str | os.PathLike) -> Manifest:
@@ -164,6 +181,7 @@ def hold(folder: str | os.PathLike) -> Manifest:
 
 def release(manifest: Manifest) -> None:
     """End one :func:`hold` of ``manifest``."""
+    manifest.flush()
     with _GUARD:
         for k in range(len(_HELD) - 1, -1, -1):
             if _HELD[k] is manifest:

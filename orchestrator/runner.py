@@ -276,9 +276,10 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     """Run every case and write results, metrics.json, metrics.csv, report.md, plots and the
     effective scenario (``scenario.effective.yaml``); True if complete. Every case is built
     (validated) before the first one runs; the files of an earlier run in ``out`` are
-    removed first (:func:`replace_earlier_run`: smcosim's own only); a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
-    ``--set`` texts the scenario was loaded with (listed in the report). The run holds the
-    lock of ``out`` (:class:`orchestrator.output.outputs.OutputLock`)."""
+    removed first (:func:`replace_earlier_run`: smcosim's own only); a failed case's message
+    goes to stderr as soon as it fails. ``overrides`` are the ``--set`` texts the scenario was
+    loaded with (listed in the report). The run holds the lock of ``out``
+    (:class:`orchestrator.output.outputs.OutputLock`)."""
     built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
              for row, col, case in cases(scenario)]
     folders: dict[str, str] = {}
@@ -426,8 +427,8 @@ def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
             slopes = sorted({surface_slope(plot, systems[row, c]) for row, c in results
                              if c == col} - {None})
             try:
-                drawn.append(draw(spec, overlay, folder, _reference(scenario, plot, scenario_folder),
-                                  slopes))
+                reference = _reference(scenario, plot, scenario_folder)
+                drawn.append(draw(spec, overlay, folder, reference, slopes))
             except KeyError:
                 continue  # a signal missing from a failed case's partial result
     return drawn

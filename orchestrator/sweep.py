@@ -640,8 +640,8 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
 
 def _run_sweep(manifest: Manifest, scenario: Scenario, folder: pathlib.Path,
                spec: SweepSpec, out: pathlib.Path, workers: int, scheduler: Any,
-               retry_failed: bool, keep_results: bool, plots: bool, on_point: Callable[[dict], None] | None,
-               scratch: str, on_total: Callable[[int], None] | None,
+               retry_failed: bool, keep_results: bool, plots: bool,
+               on_point: Callable[[dict], None] | None, scratch: str, on_total: Callable[[int], None] | None,
                files: list[str]) -> SweepOutcome:
     """:func:`run_sweep` under the lock of ``out``."""
     points_dir = out / "points"

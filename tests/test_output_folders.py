@@ -262,7 +262,7 @@ def test_a_full_disk_while_recording_is_one_line_and_leaves_no_temporary_file(
 
 def test_a_full_disk_at_the_report_keeps_the_results_and_names_the_file(tmp_path,
                                                                         monkeypatch):
-    scenario = table_scenario(tmp_path)
+    scenario = table_scenario(tmp_path, plots=())
     out = tmp_path / "out"
     write_text = pathlib.Path.write_text
 

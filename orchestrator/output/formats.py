@@ -31,6 +31,7 @@ import numpy as np
 
 from models import strict_json
 from models.errors import InputError
+from models.owned_files import naming, place
 from orchestrator.output.result import Result
 
 #: MATLAB's namelengthmax
@@ -46,14 +47,16 @@ _HEADER = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
 
 
 def _atomic(path: str | os.PathLike, write: Callable[[pathlib.Path], None]) -> pathlib.Path:
-    """Call ``write(tmp)`` then rename ``tmp`` to ``path``; the suffix is kept for writers
-    that look at it."""
+    """Call ``write(tmp)`` then put ``tmp`` in place as ``path`` (:func:`models.owned_files.
+    place`); the suffix is kept for writers that look at it; an OSError names ``path``."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.part{path.suffix}")
     try:
         write(tmp)
-        os.replace(tmp, path)
+        place(tmp, path)
+    except OSError as exc:
+        raise naming(exc, path) from None
     finally:
         tmp.unlink(missing_ok=True)
     return path
