@@ -98,6 +98,16 @@ class Manifest:
         raise InputError(f"{self.folder / rel}: {why}; smcosim replaces only its own files - "
                          f"move it away or choose another output folder")
 
+    def adopt(self, path: str | os.PathLike) -> None:
+        """Take the file at ``path`` back as smcosim's own if the manifest lists it, changed or
+        not: bookkeeping smcosim reads and rewrites itself (a damaged sweep point record is
+        rerun and written again). A file the manifest does not list stays the user's."""
+        rel = self.relative(path)
+        stamp = _stamp(self.folder / rel) if rel is not None else None
+        if stamp is not None and (rel in self.files or rel in self.disowned):
+            self.files[rel] = stamp
+            self.disowned.discard(rel)
+
     def record(self, path: str | os.PathLike) -> None:
         """List the file at ``path`` as smcosim's own (the manifest is saved)."""
         rel = self.relative(path)
@@ -200,6 +210,14 @@ def held(path: str | os.PathLike) -> Manifest | None:
         return _enclosing(path)
 
 
+def adopt(path: str | os.PathLike) -> None:
+    """:meth:`Manifest.adopt` of the manifest listing ``path`` (nothing outside held
+    folders)."""
+    manifest = held(path)
+    if manifest is not None:
+        manifest.adopt(path)
+
+
 def claim(paths: Iterable[str | os.PathLike]) -> None:
     """InputError when one of ``paths`` is a file that is not smcosim's own (see
     :meth:`Manifest.claim`); paths outside held folders are not checked."""
@@ -257,5 +275,6 @@ def naming(exc: OSError, path: str | os.PathLike) -> OSError:
     return exc
 
 
-__all__ = ["MANIFEST", "Manifest", "hold", "release", "held", "claim", "place", "written",
+__all__ = ["MANIFEST", "Manifest", "hold", "release", "held", "adopt", "claim", "place",
+           "written",
            "save_png", "temporary_name", "naming"]

@@ -64,7 +64,7 @@ from orchestrator.scenarios.build import build_system
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.output.formats import column_label
 from orchestrator.stepping.master import Interrupted
-from models.owned_files import Manifest, save_png, written
+from models.owned_files import Manifest, adopt, save_png, written
 from orchestrator.output.outputs import OutputLock
 from orchestrator.runner import INTERRUPTED, metric_units, run_case, slug
 from orchestrator.scenarios.schema import Scenario, SourceMap, apply_overrides, cases, parse_scalar
@@ -671,6 +671,7 @@ def _run_sweep(manifest: Manifest, scenario: Scenario, folder: pathlib.Path,
                 records[p.id] = {"id": p.id, "index": p.index, "overrides": p.overrides,
                                  "status": "failed", "error": p.error, "cases": [],
                                  "run": run_id}
+                adopt(points_dir / f"{p.id}.json")
                 write_json(points_dir / f"{p.id}.json", records[p.id])
             else:
                 yield {"id": p.id, "index": p.index, "overrides": p.overrides,
@@ -759,6 +760,7 @@ def _collect(results: Iterator[dict], points_dir: pathlib.Path, records: dict[st
             ran += 1
             if run_id is not None:
                 rec["run"] = run_id
+            adopt(points_dir / f"{rec['id']}.json")  # a damaged record of ours: rewritten
             write_json(points_dir / f"{rec['id']}.json", rec)
             records[rec["id"]] = rec
             if on_point is not None:
