@@ -134,6 +134,21 @@ def test_a_file_of_ours_the_user_changed_is_kept_and_never_overwritten(tmp_path)
     assert report.read_text().endswith("my conclusions\n")
 
 
+def test_a_manifest_naming_files_outside_its_folder_removes_nothing_there(tmp_path):
+    # a damaged or hand-edited manifest: entries outside the folder are never ours
+    out = tmp_path / "out"
+    out.mkdir()
+    outside = tmp_path / "precious.txt"
+    outside.write_text("keep")
+    st = outside.stat()
+    (out / ".smcosim-files.json").write_text(json.dumps({"files": {
+        "../precious.txt": [st.st_size, st.st_mtime_ns],
+        str(outside): [st.st_size, st.st_mtime_ns]}}))
+    code, text = cli(["run", table_scenario(tmp_path), "-o", out, "--quiet"])
+    assert code == 0, text
+    assert outside.read_text() == "keep"
+
+
 # ----------------------------------------------------------------------------- other commands
 def _ssp(tmp_path: pathlib.Path) -> pathlib.Path:
     """An SSP of one hand-written FMU (stair), as another tool would write it."""
