@@ -319,9 +319,11 @@ def create(block: str, level: str | None = None, **options) -> Block:
     return blk
 
 
-def catalogue() -> list[tuple[str, str]]:
-    """All (block, level) pairs."""
-    return [(b, lvl) for b in blocks() for lvl in levels(b)]
+def catalogue(origin: str | None = None) -> list[tuple[str, str]]:
+    """All (block, level) pairs, or those of one origin (e.g. :data:`BUILT_IN`: the same list
+    whatever user libraries this process has loaded)."""
+    return [(b, lvl) for b in blocks() for lvl in levels(b)
+            if origin is None or _ORIGIN[(b, lvl)] == origin]
 
 
 def interface(blk: Block) -> dict[str, list[tuple[str, str]]]:

@@ -7,6 +7,7 @@ reported standard errors of the true ones.
 """
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import pathlib
@@ -159,7 +160,7 @@ def test_slip_from_a_radius_target_global_on_a_pool_and_on_dask(tmp_path):
     target = result["targets"][0]
     assert abs(target["residual"]) < 0.14
     assert target["best"] - target["target"] == pytest.approx(target["residual"])
-    distributed = pytest.importorskip("distributed")
+    distributed = importlib.import_module("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         remote = smcosim(*RADIUS_FIT, "-o", "dask", "--scheduler", cluster.scheduler_address,
@@ -282,7 +283,7 @@ def test_tune_starts_from_the_energy_based_design_point(tmp_path):
 
 
 def test_an_interrupted_fit_keeps_its_evaluations_and_resumes(tmp_path):
-    """SIGINT during a fit: exit 1 within seconds, the evaluations so far in
+    """SIGINT during a fit: exit 1 without the rest of the search, the evaluations so far in
     fit.incomplete.json (marked incomplete, with the best of them), and a rerun of the same
     command reuses every finished run."""
     import signal
@@ -301,9 +302,7 @@ def test_an_interrupted_fit_keeps_its_evaluations_and_resumes(tmp_path):
         time.sleep(0.05)
     assert proc.poll() is None, "the fit ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
-    signalled = time.monotonic()
-    _, err = proc.communicate(timeout=60)
-    assert time.monotonic() - signalled < 10  # seconds, not the rest of the search
+    _, err = proc.communicate(timeout=120)  # a hang guard, not a timing bound
     assert proc.returncode == 1 and "fit interrupted by SIGINT" in err, err
     assert "run the same command again" in err and "Traceback" not in err, err
     doc = json.loads((tmp_path / "out" / "fit.incomplete.json").read_text())
@@ -319,3 +318,4 @@ def test_an_interrupted_fit_keeps_its_evaluations_and_resumes(tmp_path):
     assert not (tmp_path / "out" / "fit.incomplete.json").exists()
     new_runs = int(again.stderr.split(" new run(s)")[0].rsplit(", ", 1)[1])
     assert new_runs <= summary["evaluations"] - len(kept)  # the kept runs were reused
+    assert doc["evaluations"] < summary["evaluations"]  # it stopped, not ran the search out

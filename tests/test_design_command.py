@@ -15,6 +15,7 @@ import sys
 from types import SimpleNamespace
 
 import pytest
+import sympy
 import yaml
 
 from orchestrator import api
@@ -270,8 +271,9 @@ def test_command_sensitivity_of_a_user_law_and_map(crane):
     _, out, report = crane
     want = expected()
     cs = report["design"]["command_sensitivity"]
-    assert cs["command"] in ("(-a*n2 + c*n1)/(b*c)", "(c*n1 - a*n2)/(b*c)") or \
-        "n1" in cs["command"]
+    a, b, c, n1, n2 = sympy.symbols("a b c n1 n2")
+    assert sympy.simplify(sympy.sympify(cs["command"]) - (c * n1 - a * n2) / (b * c)) == 0, \
+        cs["command"]
     z, w = cs["errors"]
     assert (z["gain_value"], w["gain_value"]) == pytest.approx((G1, want["gain_w"]))
     assert z["sensitivity_value"] == pytest.approx(want["sens_z"], rel=1e-12)

@@ -11,36 +11,20 @@ import pytest
 import yaml
 
 from models import registry
-from models.block import BlockBuilder
 from models.errors import InputError
 from orchestrator import api
 from orchestrator.cli import main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "scenarios"
+#: the user library defining block test_spring_mass (a file library, not a built-in block)
+SPRING_LIBRARY = pathlib.Path(__file__).resolve().parent / "data" / "spring_mass_block.py"
 M, C, K, F_MAX = 2.0, 4.0, 3.0, 20.0  # the user block's mass, damping, stiffness; force limit
-
-
-@registry.register("test_spring_mass", "linear")
-def spring_mass() -> "Block":  # noqa: F821 - a user-defined block, unknown to models.design
-    b = BlockBuilder("test_spring_mass", "linear", "m q'' + c q' + k q = f")
-    m = b.parameter("m", "kg", M, "mass")
-    c = b.parameter("c", "N.s/m", C, "viscous damping")
-    k = b.parameter("k", "N/m", K, "spring stiffness")
-    f_max = b.parameter("f_max", "N", F_MAX, "actuator force limit")
-    f = b.input("f", "N", 0.0, "force")
-    q = b.state("q", "m", 1.0, "position")
-    v = b.state("v", "m/s", 0.0, "speed")
-    b.der(q, v)
-    b.der(v, (f - c * v - k * q) / m)
-    b.output("y", "m", q, "position")
-    b.output("y_dot", "m/s", v, "speed")
-    b.output("f_limit", "N", f_max, "the force limit")
-    return b.build()
 
 
 def spring_scenario(specs: dict) -> dict:
     return {
         "name": "spring_smc",
+        "libraries": [str(SPRING_LIBRARY)],
         "components": {
             "plant": {"block": "test_spring_mass", "level": "linear"},
             "controller": {"block": "position_controller", "level": "smc",

@@ -106,7 +106,6 @@ def test_chain_in_chunks_and_recorded_every_10_ms(lag_fmu, monkeypatch):
 
 def test_chain_matches_libcosim(lag_fmu):
     """libcosim's fixed-step master (step all, then transfer) is our Jacobi master."""
-    pytest.importorskip("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave

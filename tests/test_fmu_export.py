@@ -37,7 +37,7 @@ from orchestrator.cli import main
 #: FMU (Dormand-Prince, rtol 1e-10) vs CVODES (rtol 1e-12): largest error / (1 + max|signal|)
 TOLERANCE = 1e-6
 TEST_SOLVER = SolverSettings(rtol=1e-10, atol=1e-12)
-CATALOGUE = registry.catalogue()
+CATALOGUE = registry.catalogue(registry.BUILT_IN)  # not the user blocks of other tests
 
 #: per-block test inputs that keep the block in a sane operating range (others: generic_inputs)
 INPUTS = {

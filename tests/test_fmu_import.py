@@ -9,6 +9,7 @@ against analytic solutions, SciPy and `fmpy.simulate_fmu` on the same FMU and gr
 """
 from __future__ import annotations
 
+import importlib
 import contextlib
 import csv
 import io
@@ -452,7 +453,7 @@ def test_the_strict_test_fmu_refuses_a_discrete_input_in_continuous_time_mode(fm
 
 # ----------------------------------------------------------------------------- pythonfmu3
 def test_a_pythonfmu3_fmi3_fmu_runs_like_in_fmpy(tmp_path):
-    builder = pytest.importorskip("pythonfmu3.builder")
+    builder = importlib.import_module("pythonfmu3.builder")
     script = tmp_path / "Counter.py"
     script.write_text(T.pythonfmu3_counter("Counter"))
     fmu = builder.FmuBuilder.build_FMU(script, dest=tmp_path)

@@ -13,7 +13,8 @@ fmi2Component, so a second instance of the same file overwrites the first one's 
 from then on both instances drive the last-instantiated FMU. See ``ECOS_SHARED_COMPONENT`` and
 the minimal reproduction ``test_ecos_instances_of_one_fmu_file_are_independent``.
 
-ecospy needs libtbb12: installed here with apt-get when running as root, else skipped.
+ecospy needs libtbb12, which .ci/run installs with apt-get when it is missing; without it these
+tests fail (not skip).
 """
 from __future__ import annotations
 
@@ -21,7 +22,6 @@ import ctypes.util
 import os
 import pathlib
 import shutil
-import subprocess
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,8 +93,7 @@ ECOS_SHARED_COMPONENT = (
 def loop_fmus(tmp_path_factory) -> dict[str, str]:
     """instance -> FMU path (one export per block/level)."""
     missing = [bl for bl in set(COMPONENTS.values()) if bl not in registry.catalogue()]
-    if missing:
-        pytest.skip(f"blocks not in the registry yet: {missing}")
+    assert not missing, f"blocks of the peer loop missing from the registry: {missing}"
     folder = tmp_path_factory.mktemp("peers")
     paths = {bl: str(export_fmu(registry.create(*bl), folder / f"{bl[0]}_{bl[1]}.fmu"))
              for bl in sorted(set(COMPONENTS.values()))}
@@ -196,18 +195,11 @@ def run_libcosim(loop_fmus: dict[str, str]) -> np.ndarray:
 
 
 def ensure_libtbb() -> None:
-    """ecospy's library needs libtbb.so.12: install it as root, else skip."""
-    if ctypes.util.find_library("tbb") or os.path.exists("/usr/lib/x86_64-linux-gnu/libtbb.so.12"):
-        return
-    if os.geteuid() != 0:
-        pytest.skip("ecospy needs libtbb12 ('apt-get install -y libtbb12'); not root, so it "
-                    "cannot be installed here")
-    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    subprocess.run(["apt-get", "update", "-qq"], check=False, capture_output=True, env=env)
-    done = subprocess.run(["apt-get", "install", "-y", "-qq", "libtbb12"], capture_output=True,
-                          env=env)
-    if done.returncode != 0:
-        pytest.skip(f"apt-get install libtbb12 failed: {done.stderr.decode()[-300:]}")
+    """ecospy's library needs libtbb.so.12, which .ci/run installs with apt-get: a machine
+    without it fails here (a skip would hide the Ecos comparison from CI)."""
+    found = ctypes.util.find_library("tbb") or os.path.exists(
+        "/usr/lib/x86_64-linux-gnu/libtbb.so.12")
+    assert found, "ecospy needs libtbb12: 'apt-get install -y libtbb12' (.ci/run does it)"
 
 
 def one_file_per_instance(loop_fmus: dict[str, str], folder: pathlib.Path) -> dict[str, str]:
@@ -223,7 +215,6 @@ def run_ecos(loop_fmus: dict[str, str], connections=None, record=None,
     """``loop_fmus`` in ecospy's fixed-step master (``ECOS``); ``loop_fmus`` must name one FMU
     file per instance (``one_file_per_instance``); ``values`` go in as an initial parameter set."""
     ensure_libtbb()
-    pytest.importorskip("ecospy")
     from ecospy import EcosSimulation, EcosSimulationStructure
 
     structure = EcosSimulationStructure()
@@ -259,7 +250,6 @@ def assert_independent_gearboxes(left: str, right: str) -> None:
 
 
 def test_closed_loop_in_libcosim_matches_fmpy(loop_fmus, tmp_path):
-    pytest.importorskip("libcosimpy")
     peer = run_libcosim(loop_fmus)
     reference = run_fmpy(loop_fmus, tmp_path, LIBCOSIM)
     assert np.ptp(peer[:, 0]) > 0.5  # the vehicle drives

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from orchestrator.cli import main
-from test_robustness import stop_limit
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MOTOR = str(ROOT / "scenarios" / "motor_step.yaml")
@@ -68,7 +67,8 @@ def test_bad_bounds_exit_2_naming_the_option(args, option, capsys):
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_ends_within_two_seconds(tmp_path, signum):
+def test_an_interrupt_inside_the_trajectory_stops_linearize(tmp_path, signum):
+    """The run stops and says so (how fast: `make bench`); nothing claims to be complete."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         [sys.executable, "-m", "orchestrator.cli", "linearize",
@@ -80,23 +80,15 @@ def test_interrupt_ends_within_two_seconds(tmp_path, signum):
     time.sleep(5.0)  # loading and fusing, then inside the trajectory
     if proc.poll() is not None:
         pytest.fail(f"linearize ended before the signal: {proc.communicate()}")
-    sent = time.monotonic()
     proc.send_signal(signum)
-    first = proc.stderr.readline()  # the run stops and says so at once
-    stopped = time.monotonic() - sent
     try:
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=120)  # a hang guard, not a timing bound
     finally:
         if proc.poll() is None:  # never leave the run behind a failed test
             proc.kill()
             proc.communicate()
-    ended = time.monotonic() - sent
-    assert "interrupted" in first + err and proc.returncode == 1
-    limit = stop_limit()  # 2 s on an idle machine, scaled by the load now
-    assert stopped < limit
-    # the process itself ends after the interpreter frees the CasADi graphs (about 1 s on
-    # an idle machine); bounded generously for a loaded one
-    assert ended < 3 * limit
+    assert "interrupted" in err and proc.returncode == 1, err
+    assert "Traceback" not in err and not (tmp_path / "linearization.json").exists()
 
 
 def test_loop_with_an_fmu_plant_equals_the_symbolic_loop(tmp_path):

@@ -16,6 +16,7 @@ linear ODE under a held input, an algebraic loop's equation, the ideal bouncing 
 """
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import pathlib
@@ -186,7 +187,7 @@ def test_an_fmi3_fmu_without_fmu_state_is_native(fmus, tmp_path):
 def test_a_pythonfmu3_fmu_is_native_like_in_fmpy(tmp_path):
     """An FMI 3.0 CS FMU of another exporter, whose doStep runs Python code (it takes the GIL
     the C loop's ctypes call released)."""
-    builder = pytest.importorskip("pythonfmu3.builder")
+    builder = importlib.import_module("pythonfmu3.builder")
     # a class name of its own: pythonfmu imports the module by that name once per process
     # (test_orchestrator_fmus builds an FMI 2.0 "Integrator" in the same pytest worker)
     script = tmp_path / "Integrator3.py"

@@ -7,6 +7,7 @@ c / (1 - a b) of an algebraic loop of two gains.
 """
 from __future__ import annotations
 
+import importlib
 import math
 import textwrap
 import zipfile
@@ -14,7 +15,7 @@ import zipfile
 import numpy as np
 import pytest
 
-pythonfmu = pytest.importorskip("pythonfmu")
+pythonfmu = importlib.import_module("pythonfmu")
 from pythonfmu.builder import FmuBuilder  # noqa: E402
 
 from models.errors import InputError  # noqa: E402

@@ -34,10 +34,17 @@ def test_path_plot_with_two_zoom_regions_is_wider(tmp_path):
     assert not list(tmp_path.glob("*.tmp.png"))
 
 
-def test_phase_portrait_draws_the_surface_line(tmp_path):
+def test_phase_portrait_draws_the_surface_line(monkeypatch, tmp_path):
+    """The line s = lambda e + de/dt = 0 is drawn, with slope de/dt / e = -lambda."""
+    lines = surface_lines(monkeypatch)
     spec = Plot(name="phase", kind="phase", x="c.e", y=["c.e_dot"], surface_slope=1.5)
     img = mpimg.imread(draw(spec, {"run": FakeResult(3.0)}, tmp_path))
     assert img.shape[0] > 100 and img[..., :3].std() > 0.05  # not a blank canvas
+    assert list(lines.values()) == [pytest.approx(-1.5)], lines
+    lines.clear()
+    draw(Plot(name="bare", kind="phase", x="c.e", y=["c.e_dot"]), {"run": FakeResult(3.0)},
+         tmp_path)
+    assert lines == {}  # no slope, no line
 
 
 CART_PHASE = {
@@ -53,15 +60,9 @@ CART_PHASE = {
                "reference": 1.0, "surface_slope": "ctrl.lambda"}]}
 
 
-def _surface_lines(monkeypatch, tmp_path, data: dict, *extra: str) -> tuple[int, dict, str]:
-    """Run the scenario through the CLI; the sliding-surface lines of its phase figure as
-    label -> slope de/dt / e, the exit code and stderr."""
-    import contextlib
-    import io
-
-    import yaml
-
-    from orchestrator.cli import main
+def surface_lines(monkeypatch) -> dict[str, float]:
+    """label -> slope de/dt / e of every sliding-surface line of the phase figures drawn from
+    now on (filled as they are drawn)."""
     from orchestrator.output import plots
 
     lines: dict[str, float] = {}
@@ -76,6 +77,20 @@ def _surface_lines(monkeypatch, tmp_path, data: dict, *extra: str) -> tuple[int,
 
     figure = plots.figure
     monkeypatch.setattr(plots, "figure", spy)
+    return lines
+
+
+def _surface_lines(monkeypatch, tmp_path, data: dict, *extra: str) -> tuple[int, dict, str]:
+    """Run the scenario through the CLI; the sliding-surface lines of its phase figure as
+    label -> slope de/dt / e, the exit code and stderr."""
+    import contextlib
+    import io
+
+    import yaml
+
+    from orchestrator.cli import main
+
+    lines = surface_lines(monkeypatch)
     path = tmp_path / "scenario.yaml"
     path.write_text(yaml.safe_dump(data))
     err = io.StringIO()

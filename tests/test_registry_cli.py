@@ -18,9 +18,7 @@ def test_levels_of_one_block_share_their_ports():
 def test_every_registered_block_builds_and_names_units():
     """The built-in ones (user blocks that other tests of this process loaded may leave a
     description out)."""
-    for block, level in registry.catalogue():
-        if registry.origin(block, level) != registry.BUILT_IN:
-            continue
+    for block, level in registry.catalogue(registry.BUILT_IN):
         blk = registry.create(block, level)
         assert blk.name == block and blk.level == level
         for group in (blk.inputs, blk.outputs, blk.parameters, blk.states):

@@ -41,8 +41,7 @@ def _export(block: str, level: str, folder: pathlib.Path) -> tuple[str, pathlib.
 def registry_binaries(tmp_path_factory) -> dict[str, tuple[pathlib.Path, str]]:
     """label -> (config line, binary) of every (block, level) exported as FMI 2.0 CS."""
     folder = tmp_path_factory.mktemp("valgrind_fmus")
-    built_in = [(block, level) for block, level in registry.catalogue()  # not the user
-                if registry.origin(block, level) == registry.BUILT_IN]  # blocks of other tests
+    built_in = registry.catalogue(registry.BUILT_IN)  # not the user blocks of other tests
     with concurrent.futures.ThreadPoolExecutor(2) as pool:  # the compiler runs in parallel
         fmus = dict(pool.map(lambda bl: _export(*bl, folder), built_in))
     lines = {}

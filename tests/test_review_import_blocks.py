@@ -3,6 +3,7 @@ by using the public entry points (the `smcosim` command line) on inputs of the r
 fixed and checked here against an independent expectation."""
 from __future__ import annotations
 
+import importlib
 import math
 import pathlib
 import textwrap
@@ -41,7 +42,7 @@ def test_a_stimulus_named_on_is_a_name_not_a_yaml_boolean(tmp_path, cli):
 
 def python_fmu(folder: pathlib.Path, name: str, source: str, **options) -> pathlib.Path:
     """An FMI 2.0 CS FMU built by pythonfmu from the class ``name`` in ``source``."""
-    builder = pytest.importorskip("pythonfmu.builder")
+    builder = importlib.import_module("pythonfmu.builder")
     folder.mkdir(parents=True, exist_ok=True)
     return builder.FmuBuilder.build_FMU(write(folder, f"{name}.py", source), dest=folder,
                                         **options)

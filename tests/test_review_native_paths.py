@@ -11,6 +11,7 @@ was exported from; the analytic sample-and-hold).
 """
 from __future__ import annotations
 
+import importlib
 import pathlib
 import textwrap
 
@@ -159,7 +160,7 @@ def test_a_non_finite_output_mid_run_fails_the_same_on_both_paths(built):
 
 @pytest.mark.parametrize("loop_solver", ["fixed_point", "newton"])
 def test_a_pythonfmu_fmu_in_a_loop_with_rollback_natively(tmp_path, loop_solver):
-    builder = pytest.importorskip("pythonfmu.builder")
+    builder = importlib.import_module("pythonfmu.builder")
     from test_orchestrator_fmus import HEADER, SOURCES
     script = tmp_path / "Gain.py"  # y = k u + c, direct feedthrough
     script.write_text(textwrap.dedent(HEADER) + textwrap.dedent(SOURCES["Gain"]))

@@ -21,6 +21,7 @@ import pathlib
 
 import pytest
 
+from expectations import all_passed
 from models import vehicle
 from orchestrator.cli import main
 
@@ -90,7 +91,7 @@ def test_terrain_thrust_follows_3_21_on_concrete_and_on_grass(terrain):
     assert cases["concrete"]["outer_current_A"] < 25.0
     # less turning resistance, less skid, less drift: closer to the path on grass 0.67
     assert 0 < cases["grass 0.67"]["tracking_error_mm"] < cases["concrete"]["tracking_error_mm"]
-    assert all(e["passed"] for e in expectations_of(out)), expectations_of(out)
+    assert all_passed(expectations_of(out)), expectations_of(out)
 
 
 def test_hard_grass_is_beyond_the_steerability_limit(terrain):
@@ -134,7 +135,7 @@ def test_motor_swap_changes_the_current_not_the_path(tmp_path):
     assert armature["peak_error_m"] == pytest.approx(first["peak_error_m"], abs=1e-4)
     assert armature["electrical_energy_J"] == pytest.approx(first["electrical_energy_J"],
                                                             rel=0.01)
-    assert all(e["passed"] for e in expectations_of(tmp_path))
+    assert all_passed(expectations_of(tmp_path))
 
 
 # ------------------------------------------------------------------ controller FMU

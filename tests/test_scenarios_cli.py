@@ -10,6 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
+from expectations import all_passed
 from models.motor import gain_constant, time_constant
 from orchestrator.cli import main
 from orchestrator.output.recording import read_binary
@@ -36,7 +37,7 @@ def case(data, label):
 def test_motor_study_smc_beats_critical_p_and_reaches_the_speed_limit(tmp_path):
     code, out, data = run(tmp_path, "motor_step", "experiment.stop=0.6")
     assert code == 0 and data["complete"]
-    assert all(e["passed"] for e in data["expectations"]), data["expectations"]
+    assert all_passed(data["expectations"]), data["expectations"]
     smc = case(data, "SMC lambda=110")["metrics"]
     critical = case(data, "P k=2.17 (thesis critical)")["metrics"]
     assert smc["overshoot"] < 1e-3
@@ -63,7 +64,7 @@ def test_open_loop_radii_follow_3_10(tmp_path):
         v_out, v_in = V * (1 + B / (2 * R)) * (1 - slip), V * (1 - B / (2 * R))
         expected = B * (v_out + v_in) / (2 * (v_out - v_in))  # (3.10), computed here
         assert radii[col] == pytest.approx(expected, abs=5e-3), col
-    assert all(e["passed"] for e in data["expectations"])
+    assert all_passed(data["expectations"])
 
 
 def test_pendulum_p_law_is_undamped_and_smc_damps(tmp_path):
@@ -157,7 +158,7 @@ def test_a_failing_run_exits_1_and_keeps_its_partial_results(tmp_path, capsys):
 
 def test_mrac_is_more_sensitive_to_the_load_than_smc(tmp_path):
     code, out, data = run(tmp_path, "motor_mrac")
-    assert code == 0 and all(e["passed"] for e in data["expectations"])
+    assert code == 0 and all_passed(data["expectations"])
     smc = case(data, "SMC lambda=110")["metrics"]["disturbance_deviation"]
     mrac = case(data, "MRAC beta=20000")["metrics"]["disturbance_deviation"]
     assert 0 < smc < mrac
@@ -168,7 +169,7 @@ def test_mrac_is_more_sensitive_to_the_load_than_smc(tmp_path):
 
 def test_plants_of_4_7_smc_is_faster_and_robust_to_a(tmp_path):
     code, out, data = run(tmp_path, "plants_4_7")
-    assert code == 0 and all(e["passed"] for e in data["expectations"]), data["expectations"]
+    assert code == 0 and all_passed(data["expectations"]), data["expectations"]
 
     def ts(label):
         return case(data, label)["metrics"]["settling_time"]

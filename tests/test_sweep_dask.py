@@ -1,6 +1,7 @@
 """Sweeps on a Dask distributed cluster (a LocalCluster) give the same table as the local run."""
 from __future__ import annotations
 
+import importlib
 import json
 
 import pytest
@@ -8,7 +9,7 @@ import pytest
 from orchestrator import api, sweep as S
 from orchestrator.scenarios.schema import load_scenario
 
-distributed = pytest.importorskip("distributed")
+distributed = importlib.import_module("distributed")
 
 # Table 6.1 reduced to two controllers at 2 % slip and a 1 s run, swept over the look-ahead
 TABLE_6_1_SMALL = {
