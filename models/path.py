@@ -119,6 +119,12 @@ def circle_tracking_error(x, y, radius):
     return math_ops(x, y, radius).sqrt(x**2 + (y - radius) ** 2) - radius
 
 
+def circle_geometry(radius: float) -> tuple[float, float, float]:
+    """(x_c, y_c, R) in m of the level ``circle``'s reference circle: centre (0, R), entered at
+    the origin (the geometry of :func:`circle_tracking_error`)."""
+    return 0.0, float(radius), float(radius)
+
+
 def line_tracking_error(x, y):
     """Signed distance [m] of (x, y) to the reference line y = 0 along +x, positive to the right."""
     return -y

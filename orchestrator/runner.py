@@ -29,8 +29,9 @@ from models import path as path_tables
 from models.errors import InputError, SimulationFailure
 from orchestrator.interrupts import interrupt_of
 from orchestrator.output import metrics as M
+from orchestrator.scenarios import restated
 from orchestrator.scenarios.build import build_system, located, recorded_signals, \
-    scenario_warnings, stale_surface_slopes, surface_slope
+    scenario_warnings
 from orchestrator.stepping.compiled import CompiledSystem
 from orchestrator.output.plots import draw
 from orchestrator.output.progress import advance_to, simulation_bar
@@ -89,6 +90,8 @@ def compute_metric(metric: Metric, result: Any) -> float:
     if kind in ("iae", "ise", "itae", "rms"):
         return getattr(M, kind)(t, y - (metric.reference or 0.0), metric.start)
     if kind == "fraction_within":
+        if metric.band is None:  # this case's model has no such band
+            return math.nan
         return M.fraction_within(t, y, metric.band, metric.window)
     return M.final_value(t, y, metric.window)
 
@@ -105,11 +108,11 @@ def metric_units(scenario: Scenario, system: System) -> dict[str, str]:
             for m in scenario.metrics}
 
 
-def _metrics_of(scenario: Scenario, result: Any) -> dict[str, float]:
+def _metrics_of(scenario: Scenario, result: Any, system: System) -> dict[str, float]:
     out = {}
     for metric in scenario.metrics:
         try:
-            out[metric.name] = compute_metric(metric, result)
+            out[metric.name] = compute_metric(restated.resolve_metric(metric, system), result)
         except (KeyError, IndexError, ValueError, np.linalg.LinAlgError):
             out[metric.name] = math.nan
     return out
@@ -140,7 +143,8 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         result = _save(_empty_result(system, scenario), results_dir / slug(label),
                        {"scenario": scenario.name, "case": label, "error": error})
     wall = time.perf_counter() - started
-    values = _metrics_of(scenario, result) if result is not None and len(result.time) > 1 else {}
+    values = (_metrics_of(scenario, result, system) if result is not None
+              and len(result.time) > 1 else {})
     coupling = {}
     exp = scenario.experiment
     notes = ([error] if error else []) + stability_warnings(system, scenario)
@@ -162,7 +166,8 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     row_col = label.split(" / ", 1) + [""]
     timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
-                       else "", values, complete, error, timing, wall, coupling), result
+                       else "", values, complete, error, timing, wall, coupling,
+                       restated.restated(scenario, system)), result
 
 
 def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, dict[str, float]]:
@@ -289,14 +294,14 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                              f"write the same results folder '{slug(label)}'; rename one")
     warnings = list(dict.fromkeys(w for _, _, case, system in built
                                   for w in scenario_warnings(case, system)))
-    if overrides and sources.files():  # texts written for the file may quote changed values
+    if sources.files():  # texts and numbers written for the file may restate changed values
         try:
             base = load_scenario(sources.files()[0])[0]
         except InputError:  # the file is valid only with its overrides
             base = None
         if base is not None:
-            warnings += stale_mentions(base, scenario, overrides) + _stale_slopes(
-                scenario, base, folder, [s for *_, s in built])
+            warnings += (stale_mentions(base, scenario, overrides) if overrides else []) + \
+                _stale_restatements(scenario, base, folder, sources, built)
     for text in warnings:
         print(f"warning: {text}", file=sys.stderr)
     units: dict[str, str] = {}
@@ -367,6 +372,15 @@ def _reference(scenario: Scenario, plot: Any) -> tuple[np.ndarray, np.ndarray] |
     return table.x, table.y
 
 
+def _circles_polyline(circles: list[tuple[float, float, float]]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Several reference circles (x_c, y_c, R) of one figure's cases as one polyline (NaN
+    between circles)."""
+    phi = np.append(np.linspace(0.0, 2 * np.pi, 721), np.nan)
+    return (np.concatenate([xc + r * np.cos(phi) for xc, _, r in circles]),
+            np.concatenate([yc + r * np.sin(phi) for _, yc, r in circles]))
+
+
 def _stepping(results: dict[tuple[str, str], Any]) -> dict:
     """How the cases were stepped (co-simulation master: the native C loop or the Python
     reference, and why) and the one-off compile time of their native code in s."""
@@ -388,35 +402,46 @@ def _stepping(results: dict[tuple[str, str], Any]) -> dict:
     return {"stepping": paths, "native_compile_s": compile_s}
 
 
-def _stale_slopes(scenario: Scenario, base: Scenario, folder: pathlib.Path,
-                  systems: list[System]) -> list[str]:
-    """:func:`stale_surface_slopes` against the file's own model (none when the file is
-    valid only with its overrides, or no plot has a numeric slope)."""
-    if not any(isinstance(p.surface_slope, (int, float)) for p in scenario.plots):
-        return []
+def _stale_restatements(scenario: Scenario, base: Scenario, folder: pathlib.Path,
+                        sources: SourceMap, built: list) -> list[str]:
+    """:func:`restated.stale_restatements` of the cases against the file's own model (none
+    when the file is valid only with its overrides); an error with ``experiment.strict``."""
+    if not scenario.matrix and scenario == base:
+        return []  # the run is the file's own model
     try:
-        return stale_surface_slopes(scenario, build_system(base, None, folder), systems)
+        model = build_system(base, None, folder)
     except InputError:  # e.g. a value the overrides replace
         return []
+    stale = restated.stale_restatements(
+        scenario, (base, model), {(" / ".join(p for p in (row, col) if p) if scenario.matrix
+                                   else None): (case, system) for row, col, case, system in built})
+    if stale and scenario.experiment.strict:
+        file, line = sources.locate(("experiment", "strict"))
+        raise InputError(f"{file}: line {line}: key 'experiment.strict': " + "; ".join(stale))
+    return stale
 
 
 def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
                 folder: pathlib.Path, systems: dict[tuple[str, str], System]
                 ) -> list[pathlib.Path]:
-    """One figure per plot and matrix column, the column's rows overlaid; a surface slope that
-    names a parameter is drawn once per distinct value of the cases' models."""
+    """One figure per plot and matrix column, the column's rows overlaid; a surface slope or
+    circle valued from the model is drawn once per distinct value of the cases' models."""
     columns = list(dict.fromkeys(col for _, col in results))
     drawn = []
     for col in columns:
         overlay = {(row or scenario.name): res for (row, c), res in results.items() if c == col}
+        models = [systems[row, c] for row, c in results if c == col]
         for plot in scenario.plots:
             name = plot.name if len(columns) == 1 else f"{plot.name}_{slug(col)}"
-            spec = plot.model_copy(update={"name": name,
-                                           "title": f"{plot.title} {col}".strip()})
-            slopes = sorted({surface_slope(plot, systems[row, c]) for row, c in results
-                             if c == col} - {None})
+            slopes = sorted({restated.surface_slope(plot, s) for s in models} - {None})
+            circles = sorted({restated.plot_circle(plot, s) for s in models} - {None})
+            spec = plot.model_copy(update={"name": name, "title": f"{plot.title} {col}".strip(),
+                                           "circle": circles[0] if len(circles) == 1 else None})
+            reference = _reference(scenario, plot)
+            if reference is None and len(circles) > 1:
+                reference = _circles_polyline(circles)
             try:
-                drawn.append(draw(spec, overlay, folder, _reference(scenario, plot), slopes))
+                drawn.append(draw(spec, overlay, folder, reference, slopes))
             except KeyError:
                 continue  # a signal missing from a failed case's partial result
     return drawn

@@ -53,7 +53,7 @@ expectations:
   - {metric: overshoot, case: "SMC lambda=150", max: 0.001, note: "4.8.2 says that beyond the optimum slope (4.50) the response overshoots slightly; under the voltage limit it does not (an erratum of the text)"}
 plots:
   - {name: motor_response, title: "Motor angle (Figs 4.19, 4.21, 4.23, 4.24)", y: [motor.flange.phi]}
-  - {name: motor_phase, kind: phase, title: "Phase portrait in error coordinates (Figs 4.18, 4.20, 4.22)", x: motor.flange.phi, y: [motor.flange.w], reference: 20.0, surface_slope: 110.0}
+  - {name: motor_phase, kind: phase, title: "Phase portrait in error coordinates (Figs 4.18, 4.20, 4.22)", x: motor.flange.phi, y: [motor.flange.w], reference: 20.0, surface_slope: controller.lambda}
   - {name: motor_voltage, title: "Armature voltage", y: [controller.u]}
 notes:
   - "The SMC gains of the rows are the energy relation k(lambda) (4.34)-(4.35) of the Table 4.1 motor at each slope, as smcosim design derives it from the design: section below (the thesis's k at lambda = 15.42 is inconsistent with its own T_m, see errata)."

@@ -56,7 +56,7 @@ expectations:
 plots:
   - {name: pendulum_angle, title: "Pendulum angle (Figs 5.6, 5.10, 5.14, 5.18, 5.20, 5.22, 5.24)", y: [pendulum.theta]}
   - {name: cart_position, title: "Cart position (Figs 5.8, 5.12, 5.16, 5.19, 5.21, 5.23, 5.25)", y: [pendulum.x]}
-  - {name: pendulum_phase, kind: phase, title: "Pendulum phase portrait (Figs 5.7, 5.11, 5.15)", x: pendulum.theta, y: [pendulum.theta_dot], surface_slope: 13.66}
+  - {name: pendulum_phase, kind: phase, title: "Pendulum phase portrait (Figs 5.7, 5.11, 5.15)", x: pendulum.theta, y: [pendulum.theta_dot], surface_slope: controller.lambda2}
 notes:
   - "(5.13) omits l; with (5.2) the energy relation is k2 = M l lambda2^2/2 + (M+m) g/2; the rows' eta2 are its values at their lambda2 (smcosim design derives and prints it, with the power-based slope (5.23)-(5.26) and the bound (5.18))."
 design:  # smcosim design: 5.3's decoupled SMC as an instance of the workflow

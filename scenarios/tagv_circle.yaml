@@ -98,13 +98,13 @@ record: [vehicle.x, vehicle.y, vehicle.theta, path.error, vision.estimate.x, vis
          vehicle.track_L.f]
 metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
-     radius: 3.0, center: [0.0, 3.0], window: 8.0}
+     path: path, window: 8.0}
   - {name: convergence_time, kind: convergence_time, signal: path.error, tolerance: 0.005,
      window: 8.0}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
   - {name: control_effort, kind: control_effort, signal: controller.yaw_rate_cmd}
   - {name: max_voltage, kind: max_abs, signal: loop_R.v}
-  - {name: inside_boundary_layer, kind: fraction_within, signal: controller.s, band: 0.1,
+  - {name: inside_boundary_layer, kind: fraction_within, signal: controller.s, band: controller.phi,
      window: 8.0}
 plots:
   - name: tagv_path
@@ -112,7 +112,7 @@ plots:
     title: "TAGV path on the 3 m circle (Figs 6.6, 6.9, 6.18)"
     x: vehicle.x
     y: [vehicle.y]
-    circle: [0.0, 3.0, 3.0]
+    path: path  # the reference circle, R from the path component
     zoom:
       - {name: A, xlim: [0.0, 1.5], ylim: [-0.12, 0.3]}
       - {name: B, xlim: [2.9, 3.1], ylim: [2.5, 3.5]}

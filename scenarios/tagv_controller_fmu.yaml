@@ -28,7 +28,7 @@ experiment:
   master: jacobi  # the compiled row has the Jacobi master's sampled-data semantics
 metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
-     radius: 3.0, center: [0.0, 3.0], window: 5.0}
+     path: path, window: 5.0}
   - {name: peak_error_m, kind: max_abs, signal: path.error}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
   - {name: control_effort, kind: control_effort, signal: controller.yaw_rate_cmd}
@@ -48,7 +48,7 @@ plots:
     title: "Path with the controller FMU and the symbolic controller"
     x: vehicle.x
     y: [vehicle.y]
-    circle: [0.0, 3.0, 3.0]
+    path: path  # the reference circle, R from the path component
     zoom:
       - {name: A, xlim: [0.0, 1.5], ylim: [-0.12, 0.3]}
       - {name: B, xlim: [2.9, 3.1], ylim: [2.5, 3.5]}

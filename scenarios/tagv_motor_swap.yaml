@@ -17,7 +17,7 @@ record: [vehicle.x, vehicle.y, path.error, controller.yaw_rate_cmd, loop_R.v, lo
          motor_R.pin.i, motor_L.pin.i, motor_R.flange.w, motor_L.flange.w]
 metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
-     radius: 3.0, center: [0.0, 3.0], window: 8.0}
+     path: path, window: 8.0}
   - {name: peak_error_m, kind: max_abs, signal: path.error}
   - {name: peak_current_A, kind: max_abs, signal: motor_R.pin.i}
   - {name: steady_peak_current_A, kind: max_abs, signal: motor_R.pin.i, window: 8.0}
@@ -39,7 +39,7 @@ plots:
     title: "Path with the first-order and the armature motor"
     x: vehicle.x
     y: [vehicle.y]
-    circle: [0.0, 3.0, 3.0]
+    path: path  # the reference circle, R from the path component
     zoom:
       - {name: A, xlim: [0.0, 1.5], ylim: [-0.12, 0.3]}
       - {name: B, xlim: [2.9, 3.1], ylim: [2.5, 3.5]}

@@ -15,9 +15,9 @@ matrix:
     "Hyper SMC": {components.controller.level: smc_hyper}
     "P-controller": {components.controller.level: p, components.controller.parameters: {V: 0.8, k1: 5.0, k2: 5.0}}
   columns:
-    "V=0.8 R=2": {components.path.parameters.R: 2.0, metrics.0.radius: 2.0, metrics.0.center: [0.0, 2.0], plots.0.circle: [0.0, 2.0, 2.0]}
+    "V=0.8 R=2": {components.path.parameters.R: 2.0}
     "V=0.8 R=3": {}
-    "V=0.8 R=4": {components.path.parameters.R: 4.0, metrics.0.radius: 4.0, metrics.0.center: [0.0, 4.0], plots.0.circle: [0.0, 4.0, 4.0]}
+    "V=0.8 R=4": {components.path.parameters.R: 4.0}
     "V=1.3 R=3": {components.controller.parameters.V: 1.3, components.path.parameters.lookahead: 1.21, components.loop_R.parameters.v_max: 30.0, components.loop_L.parameters.v_max: 30.0, components.motor_R.parameters.v_max: 30.0, components.motor_L.parameters.v_max: 30.0}
   thesis:
     "Hyper SMC": {"V=0.8 R=2": 5.0, "V=0.8 R=3": 4.0, "V=0.8 R=4": 3.0, "V=1.3 R=3": 18.5}

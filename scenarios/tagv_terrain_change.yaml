@@ -85,7 +85,7 @@ record: [vehicle.x, vehicle.y, vehicle.theta, vehicle.V, vehicle.yaw_rate, path.
          motor_R.pin.i, motor_L.pin.i, loop_R.v, loop_L.v]
 metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
-     radius: 3.0, center: [0.0, 3.0], window: 8.0}
+     path: path, window: 8.0}
   - {name: peak_error_after_change_m, kind: max_abs, signal: path.error, window: 20.0}
   - {name: outer_thrust_N, kind: final_value, signal: vehicle.track_R.f, window: 8.0}
   - {name: inner_thrust_N, kind: final_value, signal: vehicle.track_L.f, window: 8.0}
@@ -115,7 +115,7 @@ plots:
     title: "Path, concrete then grass from t = 20 s"
     x: vehicle.x
     y: [vehicle.y]
-    circle: [0.0, 3.0, 3.0]
+    path: path  # the reference circle, R from the path component
     zoom:
       - {name: B, xlim: [2.8, 3.4], ylim: [2.0, 4.0]}
   - {name: terrain_error, title: "Signed distance to the path (positive outside)", y: [path.error]}

@@ -120,7 +120,7 @@ def test_phase_plot_surface_slope_named_by_its_parameter_follows_the_model(monke
     numeric = CART_PHASE | {"plots": [CART_PHASE["plots"][0] | {"surface_slope": 3.0}]}
     code, lines, err = _surface_lines(monkeypatch, tmp_path, numeric,
                                       "--set", "components.ctrl.parameters.lambda=4.5")
-    assert code == 0 and "plot 'phase': surface_slope 3 is the file's ctrl.lambda" in err, err
+    assert code == 0 and "plot 'phase' surface_slope 3 restates ctrl.lambda = 3 1/s" in err, err
     wrong = CART_PHASE | {"plots": [CART_PHASE["plots"][0] | {"surface_slope": "ctrl.lamda"}]}
     code, lines, err = _surface_lines(monkeypatch, tmp_path, wrong)
     assert code == 2 and "plots.0.surface_slope" in err and "'lambda'" in err, err

@@ -34,6 +34,8 @@ class CaseOutcome:
     timing: list[dict] = field(default_factory=list)
     wall_time: float = 0.0
     coupling: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: key -> value of what its metrics and plots restate from its model (a circle's radius)
+    restated: dict[str, object] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -183,6 +185,23 @@ def _as_run(scenario: Scenario, provenance: Provenance) -> list[str]:
     return lines + [""]
 
 
+def _measured_against(outcomes: list[CaseOutcome]) -> list[str]:
+    """The values each case's metrics and plots took from its model (e.g. the circle a
+    tracking error is measured against), as a table: a reader sees what a number means."""
+    keys = list(dict.fromkeys(k for o in outcomes for k in o.restated))
+    if not keys:
+        return []
+
+    def text(value: object) -> str:
+        return ", ".join(f"{v:g}" for v in value) if isinstance(value, list) else f"{value:g}"
+
+    lines = ["## Measured against (from each case's model)", "",
+             "| case | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+    lines += [f"| {o.label} | " + " | ".join(text(o.restated[k]) if k in o.restated else ""
+                                             for k in keys) + " |" for o in outcomes]
+    return lines + [""]
+
+
 def stale_mentions(base: Scenario, effective: Scenario, overrides: list[str]) -> list[str]:
     """Warnings for description or notes that quote a value an override changed (e.g. a note
     "Stop time 15 s" after ``--set experiment.stop=5``): the text was written for the file."""
@@ -192,6 +211,8 @@ def stale_mentions(base: Scenario, effective: Scenario, overrides: list[str]) ->
     out = []
     for text in overrides:
         key = text.split("=", 1)[0].strip()
+        if _is_model_value(key):  # with its unit, by orchestrator.scenarios.restated
+            continue
         old, new = _at(before, key), _at(after, key)
         if not isinstance(old, (int, float)) or isinstance(old, bool) or old == new:
             continue
@@ -202,6 +223,14 @@ def stale_mentions(base: Scenario, effective: Scenario, overrides: list[str]) ->
                 shown = f"{new:g}" if isinstance(new, (int, float)) else new
                 out.append(f"'{quote}' quotes {old:g}, which --set {key} changed to {shown}")
     return out
+
+
+def _is_model_value(key: str) -> bool:
+    """Whether ``key`` is a block parameter or a stimulus level (values whose quotes
+    :func:`orchestrator.scenarios.restated.stale_restatements` finds with their unit)."""
+    parts = key.split(".")
+    return (parts[0] == "components" and len(parts) > 3 and parts[2] == "parameters") or \
+        parts[0] == "stimuli"
 
 
 def _at(data, key: str):
@@ -297,7 +326,7 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
         "overrides": provenance.overrides, "warnings": provenance.warnings,
         "cases": [{"row": o.row, "column": o.column, "label": o.label, "metrics": o.metrics,
                    "complete": o.complete, "error": o.error, "wall_time_s": o.wall_time,
-                   "coupling_error": o.coupling}
+                   "coupling_error": o.coupling, "measured_against": o.restated}
                   for o in outcomes],
         "expectations": [{"metric": r.expectation.metric, "case": r.case, "value": r.value,
                           "passed": r.passed, "reason": r.reason,
@@ -324,6 +353,7 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
             lines.append(f"| {o.label}{'' if o.complete else ' (incomplete)'} | "
                          + " | ".join(vals) + " |")
         lines.append("")
+    lines += _measured_against(outcomes)
     if expectations:
         with_thesis = any(r.expectation.thesis is not None for r in expectations)
         lines += ["## Expectations", "", "| metric | case | ours |"

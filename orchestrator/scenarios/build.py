@@ -14,7 +14,8 @@ from typing import Iterator
 
 from models.errors import InputError
 from models.units import UnitError
-from orchestrator.scenarios.schema import Plot, Scenario, SourceMap, load_libraries
+from orchestrator.scenarios import restated
+from orchestrator.scenarios.schema import Scenario, SourceMap, load_libraries
 from orchestrator.scenarios.stimuli import stimulus_block
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.system import System, split_address
@@ -206,48 +207,21 @@ def _check_signals(scenario: Scenario, system: System, sources: SourceMap) -> No
             if value is not None:
                 with located(sources, ("metrics", i, key)):
                     signal_exists(system, value)
+        if isinstance(metric.band, str):  # a band valued from the model
+            with located(sources, ("metrics", i, "band")):
+                restated.case_value(metric.band, system)
+        if metric.kind == "tracking_error_mm":  # the circle it measures against
+            key = "path" if metric.path else "radius" if metric.radius is not None else "kind"
+            with located(sources, ("metrics", i, key)):
+                restated.metric_circle(metric, system)
     for i, plot in enumerate(scenario.plots):
         for j, name in enumerate(([plot.x] if plot.x not in (None, "time") else []) + plot.y):
             with located(sources, ("plots", i, "y" if j or plot.x in (None, "time") else "x")):
                 signal_exists(system, name)
-        with located(sources, ("plots", i, "surface_slope")):
-            surface_slope(plot, system)
-
-
-def surface_slope(plot: Plot, system: System) -> float | None:
-    """The plot's surface slope lambda: its number, or the value in ``system`` of the
-    parameter it names ('component.parameter'); None when it has none."""
-    if not isinstance(plot.surface_slope, str):
-        return plot.surface_slope
-    comp, name = split_address(plot.surface_slope)
-    if comp not in system.components:
-        raise InputError(f"'{plot.surface_slope}': no component '{comp}'; expected a number or "
-                         f"'component.parameter' of one of {list(system.components)}")
-    values = system.parameters_of(comp)
-    if name not in values:
-        raise InputError(f"'{plot.surface_slope}': {comp} has no parameter '{name}'; its "
-                         f"parameters are {sorted(values)}")
-    return float(values[name])
-
-
-def stale_surface_slopes(scenario: Scenario, base: System, systems: list[System]) -> list[str]:
-    """Warnings for a phase plot whose numeric surface_slope is the file's value of a slope
-    parameter (unit 1/s) that a case changed: its line would show the old lambda."""
-    numeric = [p for p in scenario.plots if isinstance(p.surface_slope, (int, float))]
-    out = []
-    for comp, spec in base.components.items():
-        if not numeric or not isinstance(spec, BlockSpec):
-            continue
-        for name, old in base.parameters_of(comp).items():
-            if spec.block.variable(name).unit != "1/s":
-                continue
-            changed = {v for s in systems if isinstance(s.components.get(comp), BlockSpec)
-                       and (v := s.parameters_of(comp).get(name, old)) != old}
-            out += [f"plot '{p.name}': surface_slope {p.surface_slope:g} is the file's "
-                    f"{comp}.{name}, which this run sets to {new:g}; write "
-                    f"'surface_slope: {comp}.{name}' to draw the model's value"
-                    for new in sorted(changed) for p in numeric if p.surface_slope == old]
-    return out
+        with located(sources, ("plots", i, "surface_slope")):  # values restated from the model
+            restated.surface_slope(plot, system)
+        with located(sources, ("plots", i, "circle" if plot.circle is not None else "path")):
+            restated.plot_circle(plot, system)
 
 
 def recorded_signals(scenario: Scenario, system: System) -> list[str]:

@@ -198,7 +198,9 @@ class Experiment(_Strict):
     jit: bool = Field(False, description="compiled mode: generate C for the step function and "
                                          "compile it (cached; pays off for long runs)")
     strict: bool = Field(False, description="an input neither connected nor given a 'start' "
-                                            "value is an error instead of a warning")
+                                            "value, and a metric or plot number that restates "
+                                            "a parameter a case changes, are errors instead "
+                                            "of warnings")
     coupling_reference: Literal["none", "fused_cvodes", "fused_rk4"] = Field(
         "none", description="also run the monolithic fused model (all-symbolic systems) and "
                             "report the coupling error of the run against it")
@@ -237,10 +239,13 @@ class Plot(_Strict):
     reference: float | None = Field(None, description="phase plots: draw the error coordinates "
                                                       "e = reference - x, de/dt = -y")
     zoom: list[Zoom] = Field(default_factory=list)
-    circle: Annotated[tuple[float, float, float], _AS_TUPLE] | None = Field(
-        None, description="reference circle (x_c, y_c, R) in m drawn on path plots")
+    circle: Annotated[tuple[float | str, float | str, float | str], _AS_TUPLE] | None = Field(
+        None, description="reference circle (x_c, y_c, R) in m drawn on path plots, each a "
+                          "number or 'component.parameter' valued from each case's model; "
+                          "better 'path:' naming the circle's component")
     path: str | None = Field(None, description="path plots: the reference_path component "
-                                               "whose sampled path is drawn")
+                                               "whose path is drawn (sampled levels, and the "
+                                               "circle with its model's R)")
 
 
 class Metric(_Strict):
@@ -258,15 +263,26 @@ class Metric(_Strict):
     start: float = Field(0.0, ge=0, description="max_deviation, iae, ise, itae, rms: only "
                                                 "from this time on (s)")
     tolerance: float = Field(0.02, gt=0, description="settling band, fraction of the step")
-    band: float | None = Field(None, gt=0, description="fraction_within: the band |signal| <= "
-                                                       "band, in the signal's unit")
-    radius: float | None = Field(None, gt=0, description="circle radius in m for "
-                                                         "tracking_error_mm")
+    band: Annotated[float, Field(gt=0)] | str | None = Field(
+        None, description="fraction_within: the band |signal| <= band, in the signal's unit, "
+                          "or 'component.parameter' (e.g. controller.phi) valued from each "
+                          "case's model")
+    radius: Annotated[float, Field(gt=0)] | str | None = Field(
+        None, description="tracking_error_mm: circle radius in m, or 'component.parameter' "
+                          "valued from each case's model (default: the circle of 'path')")
     signal_y: str | None = None
-    center: Annotated[tuple[float, float], _AS_TUPLE] = (0.0, 0.0)
+    center: Annotated[tuple[float | str, float | str], _AS_TUPLE] = Field(
+        (0.0, 0.0), description="tracking_error_mm with 'radius': the circle's centre in m "
+                                "(numbers or 'component.parameter')")
+    path: str | None = Field(None, description="tracking_error_mm: the circular reference_path "
+                                               "component measured against (its model's "
+                                               "circle; default: the scenario's only one)")
 
     @model_validator(mode="after")
     def _band(self) -> "Metric":
+        if self.path is not None and self.radius is not None:
+            raise ValueError("give 'path' (the circle of that component) or 'radius' and "
+                             "'center', not both")
         if self.kind != "fraction_within":
             if self.band is not None:
                 raise ValueError(f"'band' belongs to kind fraction_within, not {self.kind}")

@@ -33,4 +33,4 @@ expectations:
   - {metric: final_position, value: 0.1, tolerance: 0.002, note: "the SMC removes the static spring deflection"}
 plots:
   - {name: position, title: "Mass position", y: [plant.position]}
-  - {name: phase, kind: phase, title: "Phase portrait in error coordinates", x: plant.position, y: [plant.flange.v], reference: 0.1, surface_slope: 5.0}
+  - {name: phase, kind: phase, title: "Phase portrait in error coordinates", x: plant.position, y: [plant.flange.v], reference: 0.1, surface_slope: controller.lambda}

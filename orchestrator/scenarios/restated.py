@@ -1,0 +1,237 @@
+"""Values a scenario restates from its components, valued from each case's model.
+
+A metric or plot often needs a number that a component already holds: the radius and centre of
+the circle ``tracking_error_mm`` measures against, the reference circle a path plot draws, the
+slope lambda of a phase plot's sliding surface, the band of ``fraction_within`` (a boundary
+layer). Written as a number it goes stale when ``--set``,
+a matrix row or a sweep changes the component; so each such key also takes the parameter itself
+(``'component.parameter'``, e.g. ``radius: path.R``), and the circle keys take the path
+component (``path: path``, by default the scenario's one circular ``reference_path``). Where a
+scenario keeps a literal that equals a parameter some case changes, :func:`stale_restatements`
+says so (an error with ``experiment.strict: true``).
+"""
+from __future__ import annotations
+
+import re
+from typing import Iterator
+
+from models import registry
+from models.errors import InputError
+from models.path import circle_geometry
+from orchestrator.scenarios.schema import Metric, Plot, Scenario
+from orchestrator.stepping.components import BlockSpec
+from orchestrator.system import System, split_address
+
+#: a number, or the name 'component.parameter' of the number in the case's model
+Value = float | str
+
+
+def component_value(ref: Value, system: System) -> float:
+    """``ref`` itself when a number, else the value in ``system`` of the parameter it names."""
+    if not isinstance(ref, str):
+        return float(ref)
+    comp, name = split_address(ref)
+    if comp not in system.components:
+        raise InputError(f"'{ref}': no component '{comp}'; expected a number or "
+                         f"'component.parameter' of one of {list(system.components)}")
+    values = system.parameters_of(comp)
+    if name not in values:
+        raise InputError(f"'{ref}': {comp} has no parameter '{name}'; its parameters are "
+                         f"{sorted(values)}")
+    return float(values[name])
+
+
+def _circle_paths(system: System) -> list[str]:
+    return [name for name, spec in system.components.items() if isinstance(spec, BlockSpec)
+            and (spec.block.name, spec.block.level) == ("reference_path", "circle")]
+
+
+def path_circle(system: System, comp: str) -> tuple[float, float, float]:
+    """(x_c, y_c, R) in m of the circular reference path ``comp`` (its model's R)."""
+    if comp not in _circle_paths(system):
+        spec = system.component(comp)
+        what = (f"{spec.block.name}/{spec.block.level}" if isinstance(spec, BlockSpec)
+                else spec.kind)
+        raise InputError(f"'{comp}' is {what}, not a circular path (reference_path level "
+                         f"circle); name the circle's component, or give the circle as numbers")
+    return circle_geometry(system.parameters_of(comp)["R"])
+
+
+def metric_circle(metric: Metric, system: System) -> tuple[float, float, float]:
+    """(x_c, y_c, R) that ``tracking_error_mm`` measures against: its ``path`` component's
+    circle, its ``radius``/``center`` (numbers or parameters), or else the scenario's one
+    circular reference path."""
+    if metric.path is not None:
+        return path_circle(system, metric.path)
+    if metric.radius is not None:
+        xc, yc = (component_value(v, system) for v in metric.center)
+        return xc, yc, component_value(metric.radius, system)
+    paths = _circle_paths(system)
+    if len(paths) != 1:
+        raise InputError(f"tracking_error_mm measures against a circle: "
+                         f"{'no' if not paths else len(paths)} circular reference_path "
+                         f"component(s) {paths or ''} to take it from; expected 'path: "
+                         f"<component>' or 'radius' (and 'center')")
+    return path_circle(system, paths[0])
+
+
+def plot_circle(plot: Plot, system: System) -> tuple[float, float, float] | None:
+    """The reference circle a path plot draws: its ``circle`` (numbers or parameters), or
+    the circle of its ``path`` component when that is circular; None when it draws none."""
+    if plot.circle is not None:
+        return tuple(component_value(v, system) for v in plot.circle)  # type: ignore[return-value]
+    if plot.path is not None and plot.path in _circle_paths(system):
+        return path_circle(system, plot.path)
+    return None
+
+
+def case_value(ref: Value, system: System) -> float | None:
+    """:func:`component_value`, or None when ``ref`` names a parameter that this case's level
+    of the block lacks but another level has (a matrix row with a P controller has no sliding
+    surface nor boundary layer); a misspelt name stays an error."""
+    if isinstance(ref, str):
+        comp, name = split_address(ref)
+        spec = system.components.get(comp)
+        if isinstance(spec, BlockSpec) and name not in system.parameters_of(comp) and \
+                _another_level_has(spec.block.name, spec.block.level, name):
+            return None
+    return component_value(ref, system)
+
+
+def surface_slope(plot: Plot, system: System) -> float | None:
+    """The plot's surface slope lambda in 1/s (its number or the parameter it names); None
+    when it has none in this case (:func:`case_value`)."""
+    return None if plot.surface_slope is None else case_value(plot.surface_slope, system)
+
+
+def _another_level_has(block: str, level: str, parameter: str) -> bool:
+    """Whether a level of ``block`` other than ``level`` declares ``parameter``."""
+    for other in registry.levels(block):
+        try:
+            if other != level and any(v.name == parameter
+                                      for v in registry.create(block, other).parameters):
+                return True
+        except (InputError, TypeError):  # a level that needs options
+            continue
+    return False
+
+
+def resolve_metric(metric: Metric, system: System) -> Metric:
+    """``metric`` with the values it restates taken from ``system`` (numbers only)."""
+    if isinstance(metric.band, str):  # None: this case has no such band (NaN metric)
+        metric = metric.model_copy(update={"band": case_value(metric.band, system)})
+    if metric.kind != "tracking_error_mm":
+        return metric
+    xc, yc, radius = metric_circle(metric, system)
+    return metric.model_copy(update={"radius": radius, "center": (xc, yc), "path": None})
+
+
+def restated(scenario: Scenario, system: System) -> dict[str, object]:
+    """key -> value of every value the scenario's metrics and plots restate, in ``system``
+    (listed per case in metrics.json, so a reader sees what a number was measured against)."""
+    out: dict[str, object] = {}
+    for metric in scenario.metrics:
+        if metric.kind == "tracking_error_mm":
+            xc, yc, radius = metric_circle(metric, system)
+            out[f"metrics.{metric.name}.radius"] = radius
+            out[f"metrics.{metric.name}.center"] = [xc, yc]
+        if isinstance(metric.band, str) and (band := case_value(metric.band, system)) is not None:
+            out[f"metrics.{metric.name}.band"] = band
+    for plot in scenario.plots:
+        circle = plot_circle(plot, system)
+        if circle is not None:
+            out[f"plots.{plot.name}.circle"] = list(circle)
+        slope = surface_slope(plot, system)
+        if slope is not None:
+            out[f"plots.{plot.name}.surface_slope"] = slope
+    return out
+
+
+def _signal_unit(system: System, address: str | None) -> str | None:
+    if not address or address == "time":
+        return None
+    comp, port = split_address(address)
+    return system.component(comp).port(port)[1].unit
+
+
+def literals(scenario: Scenario, system: System) -> Iterator[tuple[str, float, str | None, str]]:
+    """(where, number, unit, the key to write instead) of every literal number the scenario's
+    metrics and plots restate: circles in m, surface slopes in 1/s, bands and references in
+    their signal's unit."""
+    for m in scenario.metrics:
+        if m.kind == "tracking_error_mm" and m.path is None and m.radius is not None:
+            yield from ((f"metric '{m.name}' {key}", v, "m", "'path: <component>'")
+                        for key, v in (("radius", m.radius), ("center x", m.center[0]),
+                                       ("center y", m.center[1])) if not isinstance(v, str))
+        unit = _signal_unit(system, m.signal)
+        if isinstance(m.band, float):
+            yield f"metric '{m.name}' band", m.band, unit, "'band: <component>.<parameter>'"
+        if m.reference is not None:
+            yield f"metric '{m.name}' reference", m.reference, unit, "the new value"
+    for plot in scenario.plots:
+        for key, v in zip(("x_c", "y_c", "R"), plot.circle or ()):
+            if not isinstance(v, str):
+                yield f"plot '{plot.name}' circle {key}", v, "m", "'path: <component>'"
+        if plot.surface_slope is not None and not isinstance(plot.surface_slope, str):
+            yield (f"plot '{plot.name}' surface_slope", plot.surface_slope, "1/s",
+                   "'surface_slope: <component>.<parameter>'")
+        if plot.reference is not None:
+            yield (f"plot '{plot.name}' reference", plot.reference,
+                   _signal_unit(system, plot.x), "the new value")
+
+
+def _texts(scenario: Scenario) -> Iterator[tuple[str, str]]:
+    """(where, text) of the scenario's prose: description, notes, plot titles."""
+    yield "the description", scenario.description
+    yield from ((f"note {i + 1}", note) for i, note in enumerate(scenario.notes))
+    yield from ((f"plot '{p.name}' title", p.title) for p in scenario.plots)
+
+
+def _quotes(text: str, value: float, unit: str) -> bool:
+    """Whether ``text`` quotes ``value`` followed by ``unit`` ("3 m", "3.0 m", "3m")."""
+    number = re.escape(f"{value:g}") + (r"(?:\.0+)?" if float(value).is_integer() else "")
+    return re.search(rf"(?<![\w.]){number}\s*{re.escape(unit)}(?![\w/^])", text) is not None
+
+
+#: numeric keys of a stimulus whose value is in the stimulus's unit
+_STIMULUS_VALUES = ("value", "initial", "final", "amplitude", "offset")
+
+
+def model_values(scenario: Scenario, system: System) -> dict[str, tuple[float, str]]:
+    """key -> (value, unit) of what a scenario's numbers may restate: every block parameter
+    ('component.parameter') and every stimulus level ('stimuli.name.final')."""
+    out = {f"{comp}.{name}": (float(value), spec.block.variable(name).unit)
+           for comp, spec in system.components.items() if isinstance(spec, BlockSpec)
+           for name, value in system.parameters_of(comp).items()}
+    for name, stim in scenario.stimuli.items():
+        out |= {f"stimuli.{name}.{key}": (float(getattr(stim, key)), stim.unit)
+                for key in _STIMULUS_VALUES if key in stim.model_fields_set}
+    return out
+
+
+def stale_restatements(scenario: Scenario, base: tuple[Scenario, System],
+                       cases: dict[str | None, tuple[Scenario, System]]) -> list[str]:
+    """Warnings for a number of the scenario equal to the file's value of a parameter or
+    stimulus level that a case changes: a metric or plot literal in the same unit, or a text
+    quoting the value with its unit; they would describe the old model. ``base`` is the file's
+    own scenario and model, ``cases`` label -> each case's (label None: the one case of a
+    scenario without a matrix, changed by --set)."""
+    numbers = [lit for lit in literals(*base) if lit[1] != 0.0]
+    texts = [(where, text) for where, text in _texts(scenario) if text]
+    after = {label: model_values(*case) for label, case in cases.items()}
+    out = []
+    for key, (old, unit) in model_values(*base).items():
+        changed = {label: values[key][0] for label, values in after.items()
+                   if key in values and values[key][0] != old}
+        if not changed:
+            continue
+        who = "; ".join(f"{'--set' if label is None else f'case {label!r}'} sets to {new:g}"
+                        for label, new in changed.items())
+        what = f"{key} = {old:g} {unit} of the file, which {who}"
+        out += [f"{where} {value:g} restates {what}; write {instead} to follow the model"
+                for where, value, lit_unit, instead in numbers
+                if lit_unit == unit and value == old]
+        if unit and unit != "1" and old != 0.0:
+            out += [f"{where} quotes {old:g} {unit}, the value of {what}"
+                    for where, text in texts if _quotes(text, old, unit)]
+    return out
