@@ -109,7 +109,7 @@ metrics:
 plots:
   - name: tagv_path
     kind: path
-    title: "TAGV path on the 3 m circle (Figs 6.6, 6.9, 6.18)"
+    title: "TAGV path on the reference circle (Figs 6.6, 6.9, 6.18)"
     x: vehicle.x
     y: [vehicle.y]
     path: path  # the reference circle, R from the path component

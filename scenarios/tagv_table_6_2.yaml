@@ -3,7 +3,7 @@ extends: tagv_circle.yaml
 name: tagv_table_6_2
 description: >
   Operating-condition study of Table 6.2: hyper-surface SMC (2, 20; eta = 5) and the proportional
-  controller (k1 = k2 = 5) with 4 % outer-track slip at radii 2, 3 and 4 m (0.8 m/s) and at 1.3 m/s on
+  controller (k1 = k2 = 5) with 4 % outer-track slip at radii 2 m, 3 m and 4 m (0.8 m/s) and at 1.3 m/s on
   the 3 m circle.
 thesis: "Table 6.2, Figs 6.27-6.35"
 components:

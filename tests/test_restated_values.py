@@ -65,7 +65,7 @@ def test_the_circle_of_the_tracking_error_and_the_plot_follows_set_radius(tmp_pa
     # against the circle the vehicle follows, not the 3 m one (~2 m away)
     assert abs(case["metrics"]["tracking_error_mm"]) < 150
     # the texts written for 3 m are flagged, as is nothing else
-    assert "plot 'tagv_path' title quotes 3 m, the value of path.R = 3 m of the file, " \
+    assert "the description quotes 3 m, the value of path.R = 3 m of the file, " \
            "which --set sets to 5" in err, err
     assert "restates" not in err, err
     # radius, centre, the boundary layer band (phi), the plot's circle
@@ -77,20 +77,21 @@ def test_a_matrix_of_radii_measures_each_case_against_its_own_circle(tmp_path):
     scenario.write_text(yaml.safe_dump({
         "extends": str(ROOT / "tagv_circle.yaml"), "name": "radii",
         "matrix": {"metric": "tracking_error_mm", "rows": {"SMC": {}},
-                   "columns": {"R=2": {"components.path.parameters.R": 2.0},
-                               "R=4": {"components.path.parameters.R": 4.0}}}}))
+                   "columns": {"R=2.5": {"components.path.parameters.R": 2.5},
+                               "R=4.5": {"components.path.parameters.R": 4.5}}}}))
     out = tmp_path / "out"
     code, err = run(scenario, "-o", out, *SHORT)
     assert code == 0, err
     cases = {c["column"]: c for c in json.loads((out / "metrics.json").read_text())["cases"]}
-    for column, r in (("R=2", 2.0), ("R=4", 4.0)):
+    for column, r in (("R=2.5", 2.5), ("R=4.5", 4.5)):
         against = cases[column]["measured_against"]
         assert against["plots.tagv_path.circle"] == [0.0, r, r]
         data = columns(out / "results" / slug(f"SMC / {column}"))
         assert cases[column]["metrics"]["tracking_error_mm"] == pytest.approx(
             circle_error_mm(data, 0.0, r, r, 3.0), abs=1e-9)
     # the file's own matrix changes R: its 3 m texts are named with the cases that change it
-    assert "which case 'SMC / R=2' sets to 2; case 'SMC / R=4' sets to 4" in err, err
+    assert "the description quotes 3 m, the value of path.R = 3 m of the file, which case " \
+           "'SMC / R=2.5' sets to 2.5; case 'SMC / R=4.5' sets to 4.5" in err, err
 
 
 def test_a_literal_radius_an_override_makes_stale_warns_and_strict_refuses(tmp_path):

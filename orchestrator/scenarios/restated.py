@@ -209,29 +209,36 @@ def model_values(scenario: Scenario, system: System) -> dict[str, tuple[float, s
     return out
 
 
+def _who(changes: dict[str | None, float]) -> str:
+    """"--set sets to 5" / "case 'A' sets to 2; case 'B' sets to 4"."""
+    return "; ".join(f"{'--set' if label is None else f'case {label!r}'} sets to {new:g}"
+                     for label, new in changes.items())
+
+
 def stale_restatements(scenario: Scenario, base: tuple[Scenario, System],
                        cases: dict[str | None, tuple[Scenario, System]]) -> list[str]:
     """Warnings for a number of the scenario equal to the file's value of a parameter or
-    stimulus level that a case changes: a metric or plot literal in the same unit, or a text
-    quoting the value with its unit; they would describe the old model. ``base`` is the file's
-    own scenario and model, ``cases`` label -> each case's (label None: the one case of a
-    scenario without a matrix, changed by --set)."""
-    numbers = [lit for lit in literals(*base) if lit[1] != 0.0]
+    stimulus level (with a unit: a dimensionless 1 matches too much by chance) that a case
+    changes: a metric or plot literal in the same unit, or a text quoting the value with its
+    unit but not a case's new value (a study's "radii 2 m, 3 m and 4 m" describes the
+    variation). ``base`` is the file's own scenario and model, ``cases`` label -> each case's
+    (label None: the one case of a scenario without a matrix, changed by --set)."""
+    numbers = [lit for lit in literals(*base) if lit[1] != 0.0]  # 0: no scale to restate
     texts = [(where, text) for where, text in _texts(scenario) if text]
     after = {label: model_values(*case) for label, case in cases.items()}
     out = []
     for key, (old, unit) in model_values(*base).items():
         changed = {label: values[key][0] for label, values in after.items()
                    if key in values and values[key][0] != old}
-        if not changed:
+        if not changed or unit in ("", "1"):
             continue
-        who = "; ".join(f"{'--set' if label is None else f'case {label!r}'} sets to {new:g}"
-                        for label, new in changed.items())
-        what = f"{key} = {old:g} {unit} of the file, which {who}"
-        out += [f"{where} {value:g} restates {what}; write {instead} to follow the model"
-                for where, value, lit_unit, instead in numbers
+        what = f"{key} = {old:g} {unit} of the file, which"
+        out += [f"{where} {value:g} restates {what} {_who(changed)}; write {instead} to "
+                f"follow the model" for where, value, lit_unit, instead in numbers
                 if lit_unit == unit and value == old]
-        if unit and unit != "1" and old != 0.0:
-            out += [f"{where} quotes {old:g} {unit}, the value of {what}"
-                    for where, text in texts if _quotes(text, old, unit)]
+        for where, text in texts:
+            stale = {label: new for label, new in changed.items()
+                     if not _quotes(text, new, unit)}
+            if stale and _quotes(text, old, unit):
+                out.append(f"{where} quotes {old:g} {unit}, the value of {what} {_who(stale)}")
     return out
