@@ -41,7 +41,7 @@ from orchestrator.output.result import Result
 from orchestrator.output.report import CaseOutcome, Provenance, evaluate_expectations, \
     stale_mentions, write_report
 from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, cases, load_scenario
-from orchestrator.stepping.stability import stability_warnings
+from orchestrator.stepping.stability import Finding, end_findings, start_findings
 from orchestrator.system import System, split_address
 
 
@@ -120,12 +120,15 @@ def _metrics_of(scenario: Scenario, result: Any, system: System) -> dict[str, fl
 
 def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
              results_dir: pathlib.Path, label: str, progress: bool = True,
-             system: System | None = None, display: str | None = None
-             ) -> tuple[CaseOutcome, Any]:
+             system: System | None = None, display: str | None = None,
+             unstable: list[Finding] | None = None) -> tuple[CaseOutcome, Any]:
     """Build (unless ``system`` is given) and run one case; returns its outcome and result
     (partial on failure). An InputError met only while running names the experiment.
-    ``display`` names the case on its progress bar (default: ``label``)."""
+    ``display`` names the case on its progress bar (default: ``label``); ``unstable`` are the
+    case's :func:`start_findings` when the caller has checked them already."""
     system = system or build_system(scenario, sources, folder)
+    if unstable is None:
+        unstable = check_start_stability(scenario, sources, system)
     started = time.perf_counter()
     error, result, complete = None, None, True
     try:
@@ -147,7 +150,14 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
               and len(result.time) > 1 else {})
     coupling = {}
     exp = scenario.experiment
-    notes = ([error] if error else []) + stability_warnings(system, scenario)
+    at_end = end_findings(system, scenario, result) if result is not None and \
+        len(result.time) > 1 else []
+    for finding in at_end:  # said where the user looks, as soon as it is known
+        print(f"warning: case '{label}': {finding.message()}", file=sys.stderr)
+    if at_end and exp.strict:
+        complete = False
+        error = f"experiment.strict: {at_end[0].message()}"
+    notes = ([error] if error else []) + [f"warning: {f.message()}" for f in unstable + at_end]
     if exp.mode == "compiled" and exp.master != "jacobi":
         notes.append(f"mode compiled runs the Jacobi scheme; experiment.master {exp.master} "
                      f"was not used (set master: jacobi, or mode: cosim for {exp.master})")
@@ -167,7 +177,8 @@ def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     timing = _timing_rows(getattr(result, "metadata", {}) if result is not None else {})
     return CaseOutcome(row_col[0] if scenario.matrix else "", row_col[1] if scenario.matrix
                        else "", values, complete, error, timing, wall, coupling,
-                       restated.restated(scenario, system)), result
+                       restated.restated(scenario, system),
+                       [f.as_dict() for f in unstable + at_end]), result
 
 
 def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, dict[str, float]]:
@@ -196,6 +207,18 @@ def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, di
         span = float(np.ptp(reference)) or 1.0
         out[name] = {"max_abs": float(np.max(diff)), "relative": float(np.max(diff) / span)}
     return out
+
+
+def check_start_stability(scenario: Scenario, sources: SourceMap, system: System
+                          ) -> list[Finding]:
+    """The case's explicit steps beyond their stability limit at the start; an InputError
+    naming ``experiment.strict`` when it is set."""
+    found = start_findings(system, scenario)
+    if found and scenario.experiment.strict:
+        file, line = sources.locate(("experiment", "strict"))
+        raise InputError(f"{file}: line {line}: key 'experiment.strict': "
+                         + "; ".join(f.message() for f in found))
+    return found
 
 
 def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: str,
@@ -294,6 +317,9 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                              f"write the same results folder '{slug(label)}'; rename one")
     warnings = list(dict.fromkeys(w for _, _, case, system in built
                                   for w in scenario_warnings(case, system)))
+    unstable = {(row, col): check_start_stability(case, sources, system)
+                for row, col, case, system in built}
+    warnings += list(dict.fromkeys(f.message() for found in unstable.values() for f in found))
     if sources.files():  # texts and numbers written for the file may restate changed values
         try:
             base = load_scenario(sources.files()[0])[0]
@@ -309,12 +335,13 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         units = metric_units(case, system) | units
     with OutputLock(out):  # a second run on the same folder stops here (exit code 2)
         return _run_cases(scenario, sources, folder, out, progress, built, warnings, units,
-                          overrides)
+                          overrides, unstable)
 
 
 def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                out: pathlib.Path, progress: bool, built: list, warnings: list[str],
-               units: dict[str, str], overrides: list[str] | None) -> bool:
+               units: dict[str, str], overrides: list[str] | None,
+               unstable: dict[tuple[str, str], list[Finding]]) -> bool:
     """The cases, plots and report of :func:`run_scenario` (under the folder's lock)."""
     outcomes: list[CaseOutcome] = []
     results: dict[tuple[str, str], Any] = {}
@@ -325,7 +352,7 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
         label = " / ".join(p for p in (row, col) if p) or scenario.name
         display = f"case {k}/{len(built)} {label}" if len(built) > 1 else label
         outcome, result = run_case(case, sources, folder, out / "results", label, progress,
-                                   system, display)
+                                   system, display, unstable[row, col])
         outcome.row, outcome.column = (row, col) if scenario.matrix else (scenario.name, "")
         outcomes.append(outcome)
         if result is not None:

@@ -571,8 +571,9 @@ def test_an_unstable_rk4_step_is_a_report_warning_naming_component_and_safe_step
         speeds[step] = read_binary(tmp_path / str(step) / "results" / "open" /
                                    "results.bin")["motor.flange.w"]
         if step == 0.1:
-            assert "warning: the RK4 step 0.1 s of component 'motor' exceeds" in report
-            assert f"= {2.785 * t_m:.3g} s" in report
+            assert "warning: the RK4 step 0.1 s of component 'motor' is beyond its " \
+                   "stability limit" in report
+            assert f"use a step <= {2.785 * t_m:.3g} s" in report
         else:
             assert "warning: the RK4 step" not in report
     # the warning is real: the flagged step blows up, the safe one settles (4.38)

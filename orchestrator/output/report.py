@@ -36,6 +36,8 @@ class CaseOutcome:
     coupling: dict[str, dict[str, float]] = field(default_factory=dict)
     #: key -> value of what its metrics and plots restate from its model (a circle's radius)
     restated: dict[str, object] = field(default_factory=dict)
+    #: explicit steps beyond their stability limit (orchestrator.stepping.stability.Finding)
+    stability: list[dict] = field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -326,7 +328,8 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
         "overrides": provenance.overrides, "warnings": provenance.warnings,
         "cases": [{"row": o.row, "column": o.column, "label": o.label, "metrics": o.metrics,
                    "complete": o.complete, "error": o.error, "wall_time_s": o.wall_time,
-                   "coupling_error": o.coupling, "measured_against": o.restated}
+                   "coupling_error": o.coupling, "measured_against": o.restated,
+                   "numerical_stability": o.stability}
                   for o in outcomes],
         "expectations": [{"metric": r.expectation.metric, "case": r.case, "value": r.value,
                           "passed": r.passed, "reason": r.reason,
