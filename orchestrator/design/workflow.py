@@ -34,7 +34,7 @@ from models.design.workflow import (DesignPoint, SurfaceDesign, actuator_limit, 
 from models.errors import InputError
 from models.owned_files import written
 from orchestrator.output import metrics
-from orchestrator.scenarios.build import build_system, signal_exists
+from orchestrator.scenarios.build import block_options, build_system, signal_exists
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.scenarios.schema import (Scenario, SourceMap, apply_overrides,
                                            extending_document, set_path)
@@ -83,7 +83,7 @@ def plant_models(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
         where = ("design", "surfaces", i)
         try:
             if comp.block is not None:
-                block = component_block(comp)
+                block = component_block(comp, folder)
                 if surf.effort:
                     c = effort_coefficients(block, surf.coordinate, surf.rate, surf.effort,
                                             surf.input or design.input, at=surf.at)
@@ -133,8 +133,10 @@ def _fmu_model(comp, folder: pathlib.Path, surf) -> LinearModel:
                        units=units)
 
 
-def scenario_value(scenario: Scenario, sources: SourceMap, key: str, where: tuple) -> float:
-    """The value of components.<c>.parameters.<p>: the scenario's, else the block's default."""
+def scenario_value(scenario: Scenario, sources: SourceMap, folder: pathlib.Path, key: str,
+                   where: tuple) -> float:
+    """The value of components.<c>.parameters.<p>: the scenario's, else the block's default
+    (the block built with the options of the scenario in ``folder``)."""
     _, name, group, var = key.split(".")
     comp = scenario.components[name]
     values = comp.parameters if group == "parameters" else comp.start
@@ -144,8 +146,8 @@ def scenario_value(scenario: Scenario, sources: SourceMap, key: str, where: tupl
         raise InputError(f"{_where(sources, where)}: '{key}' has no value in the scenario; an "
                          "FMU's defaults are not read here, give it")
     try:
-        return float(registry.create(comp.block, comp.level, **comp.options).variable(var)
-                     .start)
+        return float(registry.create(comp.block, comp.level, **block_options(comp, folder))
+                     .variable(var).start)
     except KeyError:
         raise InputError(f"{_where(sources, where)}: '{key}': block {comp.block} has no "
                          f"variable '{var}'") from None
@@ -158,8 +160,8 @@ def _gain_symbol(surf, index: int) -> str:
 REFERENCE = re.compile(r"(?<![\w.])([A-Za-z_]\w*)\.([A-Za-z_]\w*)(?![\w.])")
 
 
-def references(scenario: Scenario, sources: SourceMap, text: Any, where: tuple
-               ) -> dict[str, float]:
+def references(scenario: Scenario, sources: SourceMap, folder: pathlib.Path, text: Any,
+               where: tuple) -> dict[str, float]:
     """Values of the 'component.parameter' names a formula uses (other components' parameters,
     e.g. 'kinematics.r' in a gain limit): the scenario's, else the block's default."""
     if not isinstance(text, str):
@@ -170,7 +172,7 @@ def references(scenario: Scenario, sources: SourceMap, text: Any, where: tuple
             raise InputError(f"{_where(sources, where)}: '{comp}.{name}' names no component; "
                              f"the components are {list(scenario.components)}")
         out[f"{comp}.{name}"] = scenario_value(
-            scenario, sources, f"components.{comp}.parameters.{name}", where)
+            scenario, sources, folder, f"components.{comp}.parameters.{name}", where)
     return out
 
 
@@ -187,7 +189,7 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
             actuator_limit(model, limit)
         except InputError as exc:
             raise InputError(f"{_where(sources, key)}: {exc}") from None
-        refs = references(scenario, sources, surf.gain_limit,
+        refs = references(scenario, sources, folder, surf.gain_limit,
                           ("design", "surfaces", i, "gain_limit"))
         try:
             d = derive(model, surf.coordinate, surf.rate, surf.input or design.input, limit,
@@ -199,7 +201,7 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
         d.gain_symbol = _gain_symbol(surf, i)
         d.slope_symbol = surf.slope.split(".")[-1] if surf.slope else f"lambda{i + 1}"
         if surf.rate_gain:
-            _rate_gain(scenario, sources, surf.rate_gain, model, d, i)
+            _rate_gain(scenario, sources, folder, surf.rate_gain, model, d, i)
         designs.append(d)
     symbols = [d.gain_symbol for d in designs]
     if len(set(symbols)) != len(symbols):
@@ -208,12 +210,12 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
     return designs
 
 
-def _rate_gain(scenario: Scenario, sources: SourceMap, rate, model: LinearModel,
-               d: SurfaceDesign, index: int) -> None:
+def _rate_gain(scenario: Scenario, sources: SourceMap, folder: pathlib.Path, rate,
+               model: LinearModel, d: SurfaceDesign, index: int) -> None:
     """The rate gain's symbol, scenario value and, if it is chosen, its margin or target."""
     where = ("design", "surfaces", index, "rate_gain")
     d.rate_gain_symbol = rate.key.split(".")[-1]
-    d.rate_gain_value = scenario_value(scenario, sources, rate.key, where)
+    d.rate_gain_value = scenario_value(scenario, sources, folder, rate.key, where)
     d.rate_gain_margin = rate.margin
     if rate.sensitivity is not None:
         of, _, wrt = rate.sensitivity.partition("/")
@@ -416,23 +418,26 @@ def thesis_rows(scenario: Scenario, sources: SourceMap, designs: list[SurfaceDes
     return rows
 
 
-def _block(scenario: Scenario, sources: SourceMap, name: str, where: tuple) -> Block:
+def _block(scenario: Scenario, sources: SourceMap, folder: pathlib.Path, name: str,
+           where: tuple) -> Block:
     """The block of component ``name`` with the scenario's parameter and start values."""
     comp = scenario.components.get(name)
     if comp is None or comp.block is None:
         what = "no component" if comp is None else "an FMU component, not a block with equations"
         raise InputError(f"{_where(sources, where)}: '{name}' is {what}; expected a block "
                          f"component among {list(scenario.components)}")
-    return component_block(comp)
+    return component_block(comp, folder)
 
 
-def component_block(comp) -> Block:
-    """A block component's block with the scenario's parameter and start values."""
-    return registry.create(comp.block, comp.level, **comp.options).with_values(
+def component_block(comp, folder: pathlib.Path) -> Block:
+    """A block component's block with the scenario's options (of the scenario in ``folder``),
+    parameter and start values."""
+    return registry.create(comp.block, comp.level, **block_options(comp, folder)).with_values(
         dict(comp.parameters) | dict(comp.start))
 
 
-def command_rows(scenario: Scenario, sources: SourceMap) -> tuple[dict | None, list[Check]]:
+def command_rows(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
+                 ) -> tuple[dict | None, list[Check]]:
     """(6.13)-(6.19) of ``design.command_sensitivity`` from the scenario's own law and map
     components (their current values; run_design passes the scenario at the design point),
     with the rows comparing the printed forms."""
@@ -441,12 +446,12 @@ def command_rows(scenario: Scenario, sources: SourceMap) -> tuple[dict | None, l
         return None, []
     base = ("design", "command_sensitivity")
     law_comp, _, output = spec.law.partition(".")
-    law = _block(scenario, sources, law_comp, base + ("law",))
+    law = _block(scenario, sources, folder, law_comp, base + ("law",))
     if output not in law.names("outputs"):
         raise InputError(f"{_where(sources, base + ('law',))}: '{output}' is not an output of "
                          f"{law.name}/{law.level} (component '{law_comp}'); expected "
                          f"component.output, its outputs are {law.names('outputs')}")
-    mapping = _block(scenario, sources, spec.map, base + ("map",))
+    mapping = _block(scenario, sources, folder, spec.map, base + ("map",))
     fed = [c.target.split(".", 1)[1] for c in scenario.connections
            if c.source == spec.law and c.target and c.target.split(".", 1)[0] == spec.map]
     if not fed:
@@ -523,12 +528,12 @@ def run_design(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     from orchestrator import api
 
     check_signals(scenario, sources, folder)
-    command_rows(scenario, sources)  # its names checked before the (slower) synthesis
+    command_rows(scenario, sources, folder)  # its names checked before the (slower) synthesis
     designs = derive_all(scenario, sources, folder)
     point = first_point(scenario, sources, designs)
     outcome = Outcome(scenario.name, scenario.design.plant, designs, [point])
     at_point = closed_loop_scenario(scenario, point_keys(scenario, point))
-    outcome.command, command_checks = command_rows(at_point, sources)
+    outcome.command, command_checks = command_rows(at_point, sources, folder)
     outcome.checks = thesis_rows(scenario, sources, designs,
                                  thesis_parameters(scenario, overrides)) + command_checks
     runs = scenario.design.iterations if verify else 0
