@@ -309,6 +309,9 @@ def test_a_table_paths_relative_file_is_the_scenarios_also_for_its_plot(tmp_path
     assert (out / "plots" / "track.png").is_file()
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["cases"][0]["metrics"]["error"] == pytest.approx(1.0, abs=1e-9)
+    code, text = cli(["linearize", scenario, "--component", "path", "--out", "lin"])
+    assert code == 0, text  # the block built from a/points.csv too
+    assert "0 states" in text and (elsewhere / "lin" / "linearization.json").is_file()
 
 
 # ----------------------------------------------------------------------------- stimuli, steps
