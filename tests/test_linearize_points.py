@@ -111,3 +111,53 @@ def test_loop_with_an_fmu_plant_equals_the_symbolic_loop(tmp_path):
     got = json.loads((tmp_path / "f" / "linearization.json").read_text())
     poles = np.sort_complex(np.array([complex(*p) for p in got["poles"]]))
     assert poles == pytest.approx(np.sort_complex(np.roots([T_M, 1.0, K_M * 3.0])), rel=1e-7)
+
+
+# ----------------------------------------------------------------- a sampled-data loop
+def _msd_sampled_loop_poles(T: float = 0.01) -> np.ndarray:
+    """The discrete-time poles of msd_smc.yaml's loop at its equilibrium, derived here: the
+    plant m y'' + c y' + k y = F discretised exactly with a zero-order hold over T (matrix
+    exponential), the law F_k = m(-lambda v + (eta/phi)(lambda (r - y) - v)) + c v + k y
+    (inside its boundary layer, below the force limit) sampled at t_k and held; the map
+    w = (y, v, F) -> (Ad x + Bd F_k, F_k)."""
+    from scipy.linalg import expm
+
+    m, k, c, lam, eta, phi = 2.0, 50.0, 4.0, 5.0, 2.0, 0.05  # msd_blocks.yaml's values
+    Ac = np.array([[0.0, 1.0], [-k / m, -c / m]])
+    Bc = np.array([[0.0], [1.0 / m]])
+    M = expm(np.block([[Ac, Bc], [np.zeros((1, 3))]]) * T)
+    Ad, Bd = M[:2, :2], M[:2, 2:]
+    K = np.array([[k - m * eta * lam / phi, c - m * (lam + eta / phi)]])  # dF_k/d(y, v)
+    Phi = np.block([[Ad + Bd @ K, np.zeros((2, 1))], [K, np.zeros((1, 1))]])
+    return np.sort_complex(np.linalg.eigvals(Phi))
+
+
+def test_a_sampled_loop_is_linearised_in_discrete_time(tmp_path, capsys):
+    """Broken: linearize of msd_smc.yaml (a 10 ms sampled SMC) printed the open-loop plant's
+    poles -1 +- 4.9j as the loop's. Now: the one-period map's poles in z and ln(z)/T."""
+    path = ROOT / "scenarios" / "examples" / "msd_smc.yaml"
+    assert main(["linearize", str(path), "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "sampled-data loop" in text and "zero-order hold" in text, text
+    assert "asymptotically stable" in text and "at a fixed point" in text, text
+    data = json.loads((tmp_path / "linearization.json").read_text())
+    assert data["period_s"] == pytest.approx(0.01)
+    ours = np.sort_complex(np.array([complex(*p) for p in data["poles_z"]]))
+    assert ours == pytest.approx(_msd_sampled_loop_poles(), abs=1e-6)
+    plant = np.linalg.eigvals(np.array([[0.0, 1.0], [-25.0, -2.0]]))  # open loop: -1 +- 4.9j
+    finite = [complex(*p) for p in data["poles_s"] if None not in p]
+    assert all(abs(s - q) > 0.5 for s in finite for q in plant)
+    assert sorted(s.real for s in finite) == pytest.approx(
+        sorted(np.log(z).real / 0.01 for z in _msd_sampled_loop_poles() if abs(z) > 1e-12),
+        rel=1e-6)
+
+
+@pytest.mark.parametrize("args, option", [(["--root-locus", "controller.lambda",
+                                            "--range", "1:10"], "--root-locus"),
+                                           (["--input", "controller.F"], "--input")])
+def test_a_sampled_loop_refuses_what_a_continuous_linearisation_would_answer(args, option,
+                                                                             tmp_path, capsys):
+    path = ROOT / "scenarios" / "examples" / "msd_smc.yaml"
+    assert main(["linearize", str(path), "--out", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    assert option in err and "sampled" in err and "Traceback" not in err, err

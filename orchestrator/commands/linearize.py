@@ -20,7 +20,11 @@ an equilibrium the report says so and how far (|der(x)| there), the nearest equi
 sought by least squares on der(x) = 0 and its distance and residual are reported (a failed
 search says that the point is not an equilibrium). ``--at time [--time T]`` linearises at the
 state the fused model (fixed-step RK4, the scenario's step) reaches at T s (0 < T <= stop).
-``--case`` picks a matrix case; ``--set`` overrides are applied after the case's own overrides
+A loop with sampled components (a sampled controller holding its output between samples) is
+linearised in discrete time: the Jacobian of its one-period map with zero-order hold, at a fixed
+point of the map (or the ``--at time`` state), with its poles in z and their s-plane equivalents
+ln(z)/T (:mod:`orchestrator.design.sampled_linearization`); ``--root-locus`` and ``--input`` are
+refused for such loops. ``--case`` picks a matrix case; ``--set`` overrides are applied after the case's own overrides
 (a key both set is reported). ``--root-locus PARAM --range a:b [--points N]`` sweeps one
 parameter and reports the stability boundaries. Writes linearization.json (and
 root_locus.png) to ``--out``.
@@ -233,6 +237,11 @@ def _between_points(scenario, sources, folder, signal: str, outputs: list[str]):
     """The closed loop from a perturbation d added to ``signal`` where it enters its
     connections (u_target = scale (signal + d)) to ``outputs``."""
     fused = fuse(build_system(scenario, sources, folder))
+    if fused.updates:
+        raise InputError(f"--input: the loop has sampled components "
+                         f"({', '.join(u.component for u in fused.updates)}): a continuous "
+                         f"loop between two points does not describe it; drop --input for "
+                         f"the loop's discrete-time poles at the sample period")
     point = _fused_equilibrium(fused, scenario)
     x = point.pop("x")
     cut = [c for c in scenario.connections if c.source == signal]
@@ -271,6 +280,58 @@ def _between_points(scenario, sources, folder, signal: str, outputs: list[str]):
     ss = StateSpace(A_cl, b[order], C_cl, d, tuple(fused.state_names), (signal,),
                     tuple(names))
     return ss, point, fused, (0.0, x, fused.z0)
+
+
+def _out_folder(args: argparse.Namespace, scenario) -> pathlib.Path:
+    out = pathlib.Path(args.out or pathlib.Path("build") / "linearize" / scenario.name)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _sampled_loop(fused, scenario, args: argparse.Namespace) -> int:
+    """A loop with sampled components: the discrete-time linearisation of its one-period map
+    (zero-order hold) at a fixed point of the map (``--at equilibrium``) or at the state the
+    trajectory reaches at ``--time`` (a sample instant), with its poles in z and their
+    s-plane equivalents (:mod:`orchestrator.design.sampled_linearization`)."""
+    from orchestrator.design.sampled_linearization import fixed_point, linearize_sampled
+
+    names = ", ".join(f"{u.component} (T = {u.period:g} s)" for u in fused.updates)
+    if args.root_locus:
+        raise InputError(f"--root-locus: the loop has sampled components ({names}); the "
+                         f"locus of its discrete-time poles is not computed; linearise it "
+                         f"without --root-locus, once per gain (--set)")
+    exp = scenario.experiment
+    if args.at == "time":
+        _, point, (t, x, z) = _along_trajectory(fused, scenario, args.time)
+        residual = None
+    else:
+        t = 0.0
+        x, z, residual = fixed_point(fused, exp.step, fused.x0, fused.z0)
+        if residual > 1e-9:  # e.g. a saturated law at the start: from where the run settles
+            ref = fused.simulate(exp.stop, exp.step, method="rk4", substeps=1, signals=[])
+            x, z, residual = fixed_point(fused, exp.step, np.array(ref.metadata["final_state"]),
+                                         np.array(ref.metadata["final_discrete_state"]))
+    lin = linearize_sampled(fused, x, z, t, exp.step)
+    found = residual is not None and residual <= 1e-9 * max(1.0, float(np.max(np.abs(
+        np.concatenate([x, z])), initial=0.0)))
+    where = (f"at the state reached at t = {t:g} s (one-period map residual "
+             f"{lin.residual:.3g})" if residual is None else
+             f"at a fixed point of the one-period map (residual {residual:.3g})" if found else
+             f"NOT at a fixed point: the search stopped at residual {residual:.3g}")
+    print(f"{scenario.name}: sampled-data loop, {len(lin.states)} states "
+          f"({len(fused.state_names)} continuous, {len(fused.discrete_state_names)} "
+          f"discrete), period T = {lin.period:g} s of {names}; {lin.verdict()}; {where}")
+    print("  discrete-time linearisation with zero-order hold: poles in z and s = ln(z)/T")
+    for pz, ps in zip(lin.poles_z(), lin.poles_s()):
+        s_plane = "s -inf (a deadbeat mode)" if pz == 0 else f"s {ps.real:+.5g} {ps.imag:+.5g}j"
+        print(f"  pole z {pz.real:+.6g} {pz.imag:+.6g}j  |z| {abs(pz):.6g}  ->  {s_plane}")
+    out = _out_folder(args, scenario)
+    write_json(out / "linearization.json", lin.describe() | {
+        "operating_point": where, "fixed_point_residual": residual,
+        "note": "the continuous A with the controller's held outputs frozen is the open-loop "
+                "plant's, not the loop's; these poles include the sampled controller"})
+    print(f"  written {out / 'linearization.json'}")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -313,6 +374,8 @@ def run(args: argparse.Namespace) -> int:
                                            args.output_points)
     else:
         fused = fuse(build_system(scenario, sources, folder))
+        if fused.updates:  # a sampled-data loop: its one-period map, not a continuous A
+            return _sampled_loop(fused, scenario, args)
         if args.at == "time":
             ss, point, operating = _along_trajectory(fused, scenario, args.time)
         else:
@@ -321,8 +384,7 @@ def run(args: argparse.Namespace) -> int:
             A, B, C, D = fused.linearize(x=operating[1])
             ss = StateSpace(A, B, C, D, tuple(fused.state_names), tuple(fused.input_names),
                             tuple(fused.output_names))
-    out = pathlib.Path(args.out or pathlib.Path("build") / "linearize" / scenario.name)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _out_folder(args, scenario)
     damping = ss.damping()
     result = ss.describe() | point | {
         "verdict": classify(ss.A) if ss.A.size else "no states",
