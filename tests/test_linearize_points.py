@@ -11,6 +11,7 @@ import sys
 import time
 
 import numpy as np
+import yaml
 import pytest
 
 from orchestrator.cli import main
@@ -161,3 +162,21 @@ def test_a_sampled_loop_refuses_what_a_continuous_linearisation_would_answer(arg
     assert main(["linearize", str(path), "--out", str(tmp_path), *args]) == 2
     err = capsys.readouterr().err
     assert option in err and "sampled" in err and "Traceback" not in err, err
+
+
+def test_a_sampled_controller_beside_an_fmu_plant_is_refused_not_frozen(tmp_path, capsys):
+    """With an FMU plant the loop is joined from component linearisations, which would hold the
+    sampled controller's output frozen (the open-loop plant's poles): refused, naming it."""
+    scenario = ROOT / "scenarios" / "examples" / "msd_smc.yaml"
+    fmu = tmp_path / "plant.fmu"
+    assert main(["export", str(scenario), "--component", "plant", "--kind", "me",
+                 "-o", str(fmu)]) == 0
+    data = yaml.safe_load(scenario.read_text())
+    data["libraries"] = [str(scenario.parent / "msd_blocks.yaml")]
+    data["components"]["plant"] = {"fmu": str(fmu)}
+    path = tmp_path / "fmu_loop.yaml"
+    path.write_text(yaml.safe_dump(data))
+    capsys.readouterr()
+    assert main(["linearize", str(path), "--out", str(tmp_path / "lin")]) == 2
+    err = capsys.readouterr().err
+    assert "'controller' is sampled" in err and "open-loop" in err, err

@@ -112,6 +112,13 @@ def interconnected_state_space(scenario, folder, perturb: str | None = None,
         else:
             block = registry.create(comp.block, comp.level, **comp.options).with_values(
                 dict(comp.parameters) | dict(comp.start))
+            if block.discrete_states:
+                raise InputError(f"component '{name}' is sampled (discrete states "
+                                 f"{block.names('discrete_states')}): the continuous "
+                                 f"linearisation of a system with FMUs would hold its output "
+                                 f"frozen and give the open-loop poles; linearise the "
+                                 f"all-symbolic loop (its discrete-time poles), or '--component "
+                                 f"{name}' alone")
             parts[name] = linearize(block)
             rate = ca.Function("rate", [block.t, block.x, block.z, block.u, block.p],
                                [block.ode])(0.0, block.start_vector(),
