@@ -55,7 +55,7 @@ def cli(argv: list) -> tuple[int, str]:
 def run_natively_as_reference(path: pathlib.Path, out: pathlib.Path, stop: float) -> np.ndarray:
     """``smcosim run`` of the one-case scenario ``path`` into ``out``: it ran natively (the
     metadata says so) and its results.csv holds the reference master's numbers exactly (time
-    and the recorded signals in order); the table."""
+    and the recorded signals in order; the case's master and record step); the table."""
     code, text = cli(["run", path, "-o", out, "--quiet"])
     assert code == 0, text
     folder = next((out / "results").iterdir())
@@ -67,7 +67,8 @@ def run_natively_as_reference(path: pathlib.Path, out: pathlib.Path, stop: float
     case = cases(scenario)[0][2]
     system = build_system(case, sources, base)
     record = recorded_signals(case, system)
-    reference = system.run(stop, fast=False, record=record, progress=False)
+    reference = system.run(stop, fast=False, record=record, progress=False,
+                           **case.experiment.master_options())
     assert np.array_equal(table[:, 0], reference.time)
     assert [h.split(" [")[0] for h in header[1:]] == reference.names
     for k, name in enumerate(reference.names):

@@ -84,6 +84,12 @@ class Component(abc.ABC):
     def do_step(self, tick: int) -> None:
         """Advance from ``tick`` to ``tick + step_ticks`` with the inputs held."""
 
+    def stepped_outputs(self, tick: int) -> np.ndarray:
+        """The outputs Gauss-Seidel passes on over the step from ``tick`` just taken (to the
+        components after this one in its order): by default those at the step's end, what
+        the step computed (the master rolls an impure component back around the call)."""
+        return self.outputs(tick + self.step_ticks)
+
     @abc.abstractmethod
     def get_state(self) -> Any:
         """A snapshot for :meth:`set_state` (rollback)."""
@@ -340,6 +346,16 @@ class BlockComponent(Component):
         self._pending = None
         if self._advance is not None:
             self.x = np.asarray(self._advance(t, self.x, self.z, self.u, self.p)).ravel()
+
+    def stepped_outputs(self, tick: int) -> np.ndarray:
+        """Gauss-Seidel does not look ahead on functions of time: a block without continuous
+        states (a stimulus, a static map, a sampled block) holds over the step its value at
+        the step's start ``tick`` for the inputs it was given, one with states gives its
+        outputs at the step's end; neither takes its next sample early (that is the next
+        exchange's), both keep the discrete state of their latest sample instant."""
+        end = tick if self._advance is None else tick + self.step_ticks
+        t = self.time_base.seconds(end)
+        return np.asarray(self._output(t, self.x, self.z, self.u, self.p)).ravel()
 
     def get_state(self) -> Any:
         return (self.x.copy(), self.z.copy(), self._pending)

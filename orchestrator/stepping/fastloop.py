@@ -40,8 +40,10 @@ It is a transcription of the reference, operation for operation, so trajectories
   with a finite-difference Jacobian (the linear solve is our Gaussian elimination, not
   LAPACK's: equal to rounding) - every trial rolled back through the components' states;
 * stepping from T: Jacobi in component order, Gauss-Seidel in the master's dependency order
-  with a zero-delay input taking the new output of a source already stepped to the same end
-  time (read with a rollback around it when the source is impure);
+  with a zero-delay input taking what a source already stepped to the same end time passes
+  on (``Component.stepped_outputs``: an FMU's new output, read with a rollback around it when
+  it is impure; a block's output at the step's end with states, at its start without, no
+  sample update);
 * multi-rate: every component at the multiples of its own step on the integer time base; the
   loop visits the communication points and the record instants, and records zero-order holds.
 
@@ -236,6 +238,13 @@ static int blk_do_step(Blk* b, int64_t tick, double t) {
         memcpy(b->x, b->xn, sizeof(double) * b->nx);
     }
     return 0;
+}
+
+/* what the block passes on over the step from tick_s (s) to end_s just taken, as
+   BlockComponent.stepped_outputs: without continuous states its value at the step's start,
+   else at its end; the discrete state of its latest sample (no update) */
+static int blk_stepped_outputs(Blk* b, double tick_s, double end_s, double* y) {
+    return blk_call(b, b->output, b->nx ? end_s : tick_s, b->z, y) ? 3 : 0;
 }
 
 static int blk_save(Blk* b, void** out) {
@@ -687,11 +696,19 @@ static int exchange(Loop* L, int64_t tick) {
     return r;
 }
 
-/* outputs of source c at its new time, without side effects (rolled back when impure) */
+/* what source c, just stepped to its new time, passes on over its step under Gauss-Seidel
+   (Component.stepped_outputs), without side effects (rolled back when impure) */
 static int peek(Loop* L, int c) {
     int s, r;
     void* state = NULL;
-    int rollback = impure_now(L, c);
+    int rollback;
+    if (L->kind[c] == KIND_BLOCK) {
+        r = blk_stepped_outputs((Blk*)L->inst[c], seconds(L, L->time[c] - L->step[c]),
+                                seconds(L, L->time[c]), L->y_peek + L->out_off[c]);
+        L->peeked[c] = 1;
+        return r;
+    }
+    rollback = impure_now(L, c);
     if (rollback && (s = save(L, c, &state)) > 1) return s;
     r = outputs(L, c, L->time[c], L->y_peek);
     if (rollback) {

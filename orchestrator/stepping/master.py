@@ -14,9 +14,12 @@ Reference semantics (clear and simple; fast paths are tested against it):
 * **Stepping from T**: *Jacobi* steps every due component over its step with the inputs held at
   their values at T. *Gauss-Seidel* steps them one after the other in dependency order (sources
   first; within a cycle, in the order the components were added); a component's zero-delay
-  input from a source that has already stepped to the same end time takes that source's new
-  output (``y_src(T + N)``) instead of ``y_src(T)``. Sampled blocks still update their discrete
-  state with the inputs exchanged at T.
+  input from a source that has already stepped to the same end time takes what that source
+  passes on over its step (:meth:`Component.stepped_outputs`) instead of ``y_src(T)``: its new
+  output ``y_src(T + N)`` when it has continuous states (FMUs always), its value at T for the
+  inputs Gauss-Seidel gave it when it has none (a stimulus, a static map: no look-ahead on
+  functions of time). Sampled blocks still update their discrete state with the inputs
+  exchanged at T, and none takes its next sample early (README "Interface timing").
 * Recording instants are multiples of ``record_interval``; a signal's recorded value is the
   component's output (or input) at its latest communication point (zero-order hold).
 
@@ -361,7 +364,7 @@ class _Exchange:
                         continue
                     conn = feed[0]
                     if stepped[conn.source] is None:
-                        stepped[conn.source] = self._peek(conn.source, end)
+                        stepped[conn.source] = self._stepped_outputs(conn.source, tick)
                     o = self.specs[conn.source].output_index[conn.source_port]
                     comp.u[self.specs[n].input_index[port]] = conn.convert(
                         stepped[conn.source][o])
@@ -369,13 +372,16 @@ class _Exchange:
             self.time[n] = end
             stepped[n] = None
 
-    def _peek(self, comp: str, tick: int) -> np.ndarray:
-        """Outputs at ``tick`` without side effects (rolled back when impure)."""
+    def _stepped_outputs(self, comp: str, tick: int) -> np.ndarray:
+        """What ``comp`` passes on over its step from ``tick`` (``Component.stepped_outputs``),
+        without side effects (rolled back when impure)."""
         component = self.comps[comp]
         snapshot = None
         if not component.pure_outputs and component.can_rollback:
             snapshot = component.get_state()
-        y = np.asarray(self._call(comp, tick, "outputs", component.outputs, tick), dtype=float)
+        end = tick + self.plan.steps[comp]
+        y = np.asarray(self._call(comp, end, "outputs", component.stepped_outputs, tick),
+                       dtype=float)
         if snapshot is not None:
             component.set_state(snapshot)
             component.free_state(snapshot)
