@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 import fmi_test_models as T
-from native_paths import run_natively_as_reference
+from native_paths import cli, run_natively_as_reference
 
 BLOCKS = pathlib.Path(__file__).parent / "data" / "timing_blocks.yaml"
 H, STOP = 0.1, 1.0
@@ -204,3 +204,31 @@ def test_fmus_forward_and_backward_in_the_gauss_seidel_order_as_in_fmpy(dahlquis
                                atol=1e-12)
     seen = a[1:] if master == "gauss_seidel" else a[:-1]
     np.testing.assert_allclose(got["b.y"], fmpy_integral(dahlquist, seen), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("master", MASTERS)
+def test_a_stimulus_exported_as_an_fmu_keeps_its_timing(dahlquist, master, tmp_path):
+    # export-ssp makes the ramp stimulus an FMU of ours (it lists no continuous states):
+    # imported back it is still a function of time, held at its value at t_k (the FMU's
+    # start x = 1: export-ssp drops an FMU component's start values)
+    scenario = tmp_path / "ramp.yaml"
+    component = {"fmu": str(dahlquist), "step": H, "parameters": {"k": 0.0}}
+    scenario.write_text(yaml.safe_dump({
+        "name": "ramp", "components": {"m": component},
+        "stimuli": {"s": {"type": "ramp", "slope": SLOPE, "offset": OFFSET}},
+        "connections": [{"from": "s.y", "to": "m.u"}],
+        "experiment": {"stop": STOP, "step": H}}))
+    code, text = cli(["export-ssp", scenario, "-o", tmp_path / "ramp.ssp"])
+    assert code == 0, text
+    code, text = cli(["import-ssp", tmp_path / "ramp.ssp", "-o", tmp_path / "back.yaml"])
+    assert code == 0, text
+    back = yaml.safe_load((tmp_path / "back.yaml").read_text())
+    assert back["components"]["s"]["fmu"].endswith("s.fmu")
+    back["experiment"] |= {"record_step": H, "master": master}
+    (tmp_path / "run").mkdir()
+    del back["name"]
+    back["components"] = {n: c | {"fmu": str(tmp_path / c["fmu"])}
+                          for n, c in back["components"].items()}
+    got = run_table(tmp_path / "run", back, ["m.y"])
+    np.testing.assert_allclose(got["m.y"], integrate(ramp(np.arange(N) * H), x0=1.0),
+                               rtol=0, atol=1e-12)

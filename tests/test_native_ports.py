@@ -155,9 +155,9 @@ def test_every_port_type_is_native_and_equals_the_reference(fmus, version, algor
 def test_a_value_out_of_range_fails_both_paths_alike(fmus, version, port, height, scale,
                                                      message, algorithm):
     """A step at 0.75 s drives the input out of its type's range: both paths fail at the same
-    instant with the same message and keep the same three rows before it (Jacobi: at 0.75 s,
-    reading the outputs; Gauss-Seidel: at 0.5 s, setting the inputs of the step to 0.75 s
-    from the step block's new output)."""
+    instant with the same message and keep the same three rows before it, under both masters
+    at 0.75 s, setting the input at that exchange (Gauss-Seidel took the step block's value
+    of 0.75 s early, over the step from 0.5 s, before the interface-timing fix)."""
     s = System("range")
     s.add_block("step", step_block(height), step=STEP)
     s.add_fmu("f", str(fmus("feedthrough", version, "cs")), interface="cs", step=STEP)
@@ -170,7 +170,7 @@ def test_a_value_out_of_range_fails_both_paths_alike(fmus, version, port, height
                   algorithm=algorithm)
         runs.append(failure.value)
     native, reference = runs
-    t = 0.75 if algorithm == "jacobi" else 0.5
+    t = 0.75
     assert str(native) == str(reference) == \
         f"component 'f' at t = {t} s: value for input {port}: {message}"
     assert native.component == reference.component == "f"

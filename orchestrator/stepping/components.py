@@ -84,11 +84,11 @@ class Component(abc.ABC):
     def do_step(self, tick: int) -> None:
         """Advance from ``tick`` to ``tick + step_ticks`` with the inputs held."""
 
-    def stepped_outputs(self, tick: int) -> np.ndarray:
-        """The outputs Gauss-Seidel passes on over the step from ``tick`` just taken (to the
-        components after this one in its order): by default those at the step's end, what
-        the step computed (the master rolls an impure component back around the call)."""
-        return self.outputs(tick + self.step_ticks)
+    def held_outputs(self, tick: int) -> np.ndarray:
+        """The outputs at ``tick``, the component's current time, for its current inputs,
+        without taking a new sample: what Gauss-Seidel passes on to the components after it
+        (README "Interface timing"). By default :meth:`outputs`."""
+        return self.outputs(tick)
 
     @abc.abstractmethod
     def get_state(self) -> Any:
@@ -160,6 +160,13 @@ class ComponentSpec(abc.ABC):
     @property
     def can_rollback(self) -> bool:
         """Its runtime can save and restore its state (needed to iterate an algebraic loop)."""
+        return True
+
+    @property
+    def continuous_states(self) -> bool:
+        """The component may have continuous states: its step changes its outputs beyond the
+        passing of time (True unless known otherwise). Gauss-Seidel passes on the outputs of
+        one with states after its step, of one without at the step's start."""
         return True
 
     @property
@@ -249,6 +256,10 @@ class BlockSpec(ComponentSpec):
     @property
     def can_rollback(self) -> bool:
         return self._can_rollback
+
+    @property
+    def continuous_states(self) -> bool:
+        return bool(self.block.states)
 
     @property
     def sample_period(self) -> float | None:
@@ -347,15 +358,13 @@ class BlockComponent(Component):
         if self._advance is not None:
             self.x = np.asarray(self._advance(t, self.x, self.z, self.u, self.p)).ravel()
 
-    def stepped_outputs(self, tick: int) -> np.ndarray:
-        """Gauss-Seidel does not look ahead on functions of time: a block without continuous
-        states (a stimulus, a static map, a sampled block) holds over the step its value at
-        the step's start ``tick`` for the inputs it was given, one with states gives its
-        outputs at the step's end; neither takes its next sample early (that is the next
-        exchange's), both keep the discrete state of their latest sample instant."""
-        end = tick if self._advance is None else tick + self.step_ticks
-        t = self.time_base.seconds(end)
-        return np.asarray(self._output(t, self.x, self.z, self.u, self.p)).ravel()
+    def held_outputs(self, tick: int) -> np.ndarray:
+        """The outputs with the discrete state valid at ``tick`` (the update taken at this
+        sample instant, else the latest): no update is computed."""
+        z = self._pending[1] if self._pending is not None and self._pending[0] == tick \
+            else self.z
+        t = self.time_base.seconds(tick)
+        return np.asarray(self._output(t, self.x, z, self.u, self.p)).ravel()
 
     def get_state(self) -> Any:
         return (self.x.copy(), self.z.copy(), self._pending)

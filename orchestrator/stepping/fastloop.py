@@ -41,9 +41,9 @@ It is a transcription of the reference, operation for operation, so trajectories
   LAPACK's: equal to rounding) - every trial rolled back through the components' states;
 * stepping from T: Jacobi in component order, Gauss-Seidel in the master's dependency order
   with a zero-delay input taking what a source already stepped to the same end time passes
-  on (``Component.stepped_outputs``: an FMU's new output, read with a rollback around it when
-  it is impure; a block's output at the step's end with states, at its start without, no
-  sample update);
+  on (``Component.held_outputs``, no new sample): with continuous states its outputs at its
+  new time (an FMU read with a rollback around it when it is impure), without (the master's
+  ``start_value_sources``) those at the step's start, read before it steps;
 * multi-rate: every component at the multiples of its own step on the integer time base; the
   loop visits the communication points and the record instants, and records zero-order holds.
 
@@ -240,11 +240,10 @@ static int blk_do_step(Blk* b, int64_t tick, double t) {
     return 0;
 }
 
-/* what the block passes on over the step from tick_s (s) to end_s just taken, as
-   BlockComponent.stepped_outputs: without continuous states its value at the step's start,
-   else at its end; the discrete state of its latest sample (no update) */
-static int blk_stepped_outputs(Blk* b, double tick_s, double end_s, double* y) {
-    return blk_call(b, b->output, b->nx ? end_s : tick_s, b->z, y) ? 3 : 0;
+/* the outputs with the discrete state valid at tick, no update computed (as
+   BlockComponent.held_outputs): what Gauss-Seidel passes on */
+static int blk_held_outputs(Blk* b, int64_t tick, double t, double* y) {
+    return blk_call(b, b->output, t, b->pending_tick == tick ? b->z_pending : b->z, y) ? 3 : 0;
 }
 
 static int blk_save(Blk* b, void** out) {
@@ -277,7 +276,7 @@ typedef struct {
     void **inst, **do_step, **get_real, **set_real, **get_state, **set_state, **free_state,
          **get_bool_status, **get_real_status;
     int64_t *step, *hist_cap, *hist_off, *latest, *pure_period;
-    int32_t *n_in, *n_out, *in_off, *out_off, *impure, *snapshot, *gs_order;
+    int32_t *n_in, *n_out, *in_off, *out_off, *impure, *snapshot, *gs_order, *start_value;
     uint32_t *in_vr, *out_vr;
     /* per input (global index): source output (global index, -1 unconnected), conversion,
        delay in ticks, linear extrapolation, value before the delayed signal arrives */
@@ -696,19 +695,17 @@ static int exchange(Loop* L, int64_t tick) {
     return r;
 }
 
-/* what source c, just stepped to its new time, passes on over its step under Gauss-Seidel
-   (Component.stepped_outputs), without side effects (rolled back when impure) */
-static int peek(Loop* L, int c) {
+/* the held outputs of source c at its current time into y_peek (Component.held_outputs):
+   a block's without a new sample; an FMU's read, rolled back around it when impure and
+   rollback is asked for (after its step) */
+static int peek(Loop* L, int c, int rollback) {
     int s, r;
     void* state = NULL;
-    int rollback;
-    if (L->kind[c] == KIND_BLOCK) {
-        r = blk_stepped_outputs((Blk*)L->inst[c], seconds(L, L->time[c] - L->step[c]),
-                                seconds(L, L->time[c]), L->y_peek + L->out_off[c]);
-        L->peeked[c] = 1;
-        return r;
-    }
-    rollback = impure_now(L, c);
+    L->peeked[c] = 1;
+    if (L->kind[c] == KIND_BLOCK)
+        return blk_held_outputs((Blk*)L->inst[c], L->time[c], seconds(L, L->time[c]),
+                                L->y_peek + L->out_off[c]);
+    rollback = rollback && impure_now(L, c);
     if (rollback && (s = save(L, c, &state)) > 1) return s;
     r = outputs(L, c, L->time[c], L->y_peek);
     if (rollback) {
@@ -716,7 +713,6 @@ static int peek(Loop* L, int c) {
         discard(L, c, &state);
         if (!r && s > 1) r = s;
     }
-    L->peeked[c] = 1;
     return r;
 }
 
@@ -769,11 +765,14 @@ static int step(Loop* L, int64_t tick) {
             for (i = L->in_off[c]; i < L->in_off[c] + L->n_in[c]; ++i) {
                 int src = L->feed_comp[i];
                 if (src < 0 || L->delay[i] || !L->stepped[src] || L->time[src] != end) continue;
-                if (!L->peeked[src] && (s = peek(L, src)) != 0)
+                if (!L->peeked[src] && (s = peek(L, src, 1)) != 0)
                     return s < 0 ? s : fail(L, FAIL_OUTPUTS, src, -1, s, end, 0.0);
                 L->u[i] = L->gain[i] * L->y_peek[L->feed[i]] + L->bias[i];
                 L->synced[c] = 0;
             }
+            /* no continuous states: it passes on its outputs at the step's start */
+            if (L->start_value[c] && (s = peek(L, c, 0)) != 0)
+                return s < 0 ? s : fail(L, FAIL_OUTPUTS, c, -1, s, tick, 0.0);
         }
         if (L->kind[c] == KIND_BLOCK) {
             if ((s = blk_do_step((Blk*)L->inst[c], tick, seconds(L, tick))))
@@ -849,7 +848,8 @@ class _Loop(ctypes.Structure):
                 + _fields(_PTR, "inst do_step get_real set_real get_state set_state free_state "
                                 "get_bool_status get_real_status")
                 + _fields(_I64, "step hist_cap hist_off latest pure_period")
-                + _fields(_I32, "n_in n_out in_off out_off impure snapshot gs_order")
+                + _fields(_I32, "n_in n_out in_off out_off impure snapshot gs_order "
+                                "start_value")
                 + _fields(ctypes.POINTER(ctypes.c_uint32), "in_vr out_vr")
                 + _fields(_I32, "feed feed_comp linear") + [("delay", _I64)]
                 + _fields(_F64, "gain bias initial") + _fields(_I32, "dep_ptr dep_out")
@@ -1024,6 +1024,7 @@ class FastLoop:
             "n_in": np.array(n_in, np.int32), "n_out": np.array(n_out, np.int32),
             "in_off": in_off, "out_off": out_off, "impure": impure, "snapshot": snapshot,
             "gs_order": np.array([index[n] for n in ex.gs_order], np.int32),
+            "start_value": np.array([n in ex.start_value_sources for n in names], np.int32),
             "in_vr": _array([v for k, n in enumerate(names)
                              for v in _vrs(comps[n], "in_vr", n_in[k])], np.uint32),
             "out_vr": _array([v for k, n in enumerate(names)

@@ -191,6 +191,14 @@ class FmuSpec(ComponentSpec):
     def can_rollback(self) -> bool:
         return self.file.can_get_state
 
+    @property
+    def continuous_states(self) -> bool:
+        """The model description declares continuous states (FMI 1.0: its attribute
+        ``numberOfContinuousStates``; 2.0/3.0: the state derivatives of its ModelStructure). A
+        Co-Simulation FMU that lists none is taken to have none: under Gauss-Seidel its
+        outputs at the step's start are passed on, never a look-ahead."""
+        return self.file.model_description.numberOfContinuousStates > 0
+
     def probe(self) -> None:
         """Load the FMU's binary once per file version (InputError when it cannot be
         loaded): ``smcosim check`` then finds what a run would meet."""

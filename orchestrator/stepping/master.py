@@ -15,11 +15,12 @@ Reference semantics (clear and simple; fast paths are tested against it):
   their values at T. *Gauss-Seidel* steps them one after the other in dependency order (sources
   first; within a cycle, in the order the components were added); a component's zero-delay
   input from a source that has already stepped to the same end time takes what that source
-  passes on over its step (:meth:`Component.stepped_outputs`) instead of ``y_src(T)``: its new
-  output ``y_src(T + N)`` when it has continuous states (FMUs always), its value at T for the
-  inputs Gauss-Seidel gave it when it has none (a stimulus, a static map: no look-ahead on
-  functions of time). Sampled blocks still update their discrete state with the inputs
-  exchanged at T, and none takes its next sample early (README "Interface timing").
+  passes on over its step instead of ``y_src(T)``: its new output ``y_src(T + N)`` when it has
+  continuous states (``ComponentSpec.continuous_states``: FMUs of other tools always), its
+  value at T for the inputs Gauss-Seidel gave it when it has none (a stimulus, a static map:
+  no look-ahead on functions of time). Sampled blocks still update their discrete state with
+  the inputs exchanged at T, and none takes its next sample early
+  (:meth:`Component.held_outputs`; README "Interface timing").
 * Recording instants are multiples of ``record_interval``; a signal's recorded value is the
   component's output (or input) at its latest communication point (zero-order hold).
 
@@ -204,6 +205,10 @@ class _Exchange:
         self.port_groups = [(g, is_loop(g, edges)) for g in inputs_first]
         self.loops = [g for g, loop in self.port_groups if loop]
         self.gs_order = [n for g in topological_groups(self.names, comp_edges) for n in g]
+        #: sources of zero-delay connections without continuous states: under Gauss-Seidel
+        #: they pass on their outputs at the step's start, read before they step
+        self.start_value_sources = {n for n in comp_edges
+                                    if not self.specs[n].continuous_states}
 
     def load(self) -> None:
         """Instantiate every component."""
@@ -357,30 +362,41 @@ class _Exchange:
             comp = self.comps[n]
             end = tick + self.plan.steps[n]
             if self.algorithm == "gauss_seidel":
-                for port in self.specs[n].input_index:
-                    feed = self.feeds.get((n, port))
-                    if feed is None or feed[1] != 0 or feed[0].source not in stepped \
-                            or self.time[feed[0].source] != end:
-                        continue
-                    conn = feed[0]
-                    if stepped[conn.source] is None:
-                        stepped[conn.source] = self._stepped_outputs(conn.source, tick)
-                    o = self.specs[conn.source].output_index[conn.source_port]
-                    comp.u[self.specs[n].input_index[port]] = conn.convert(
-                        stepped[conn.source][o])
+                self._take_stepped_outputs(n, end, stepped)
+                if n in self.start_value_sources:
+                    stepped[n] = np.asarray(self._call(n, tick, "outputs", comp.held_outputs,
+                                                       tick), dtype=float)
             self._call(n, tick, "do_step", comp.do_step, tick)
             self.time[n] = end
-            stepped[n] = None
+            stepped.setdefault(n, None)
 
-    def _stepped_outputs(self, comp: str, tick: int) -> np.ndarray:
-        """What ``comp`` passes on over its step from ``tick`` (``Component.stepped_outputs``),
-        without side effects (rolled back when impure)."""
+    def _take_stepped_outputs(self, comp: str, end: int,
+                              stepped: dict[str, np.ndarray | None]) -> None:
+        """Gauss-Seidel: the zero-delay inputs of ``comp`` from sources ``stepped`` already to
+        the same ``end`` take what those pass on over their step: a source with continuous
+        states its outputs at ``end`` (read once, rolled back when impure), one without its
+        outputs at the step's start for the inputs it was given (read before it stepped);
+        no source takes a new sample for it (README "Interface timing")."""
+        spec, component = self.specs[comp], self.comps[comp]
+        for port, i in spec.input_index.items():
+            feed = self.feeds.get((comp, port))
+            if feed is None or feed[1] != 0 or feed[0].source not in stepped \
+                    or self.time[feed[0].source] != end:
+                continue
+            conn = feed[0]
+            if stepped[conn.source] is None:
+                stepped[conn.source] = self._outputs_after_step(conn.source, end)
+            o = self.specs[conn.source].output_index[conn.source_port]
+            component.u[i] = conn.convert(stepped[conn.source][o])
+
+    def _outputs_after_step(self, comp: str, end: int) -> np.ndarray:
+        """The held outputs of ``comp`` at ``end``, its time after its step, without side
+        effects (rolled back when impure)."""
         component = self.comps[comp]
         snapshot = None
         if not component.pure_outputs and component.can_rollback:
             snapshot = component.get_state()
-        end = tick + self.plan.steps[comp]
-        y = np.asarray(self._call(comp, end, "outputs", component.stepped_outputs, tick),
+        y = np.asarray(self._call(comp, end, "outputs", component.held_outputs, end),
                        dtype=float)
         if snapshot is not None:
             component.set_state(snapshot)
