@@ -69,7 +69,7 @@ def _generation_tool() -> str:
         version = importlib.metadata.version("smcosim")
     except importlib.metadata.PackageNotFoundError:
         version = "dev"
-    return f"smcosim {version} (CasADi {ca.__version__})"
+    return f"{model_description.TOOL} {version} (CasADi {ca.__version__})"
 
 
 def _guid(block: Block, fmi_version: int, kind: str, solver: SolverSettings,

@@ -412,6 +412,12 @@ class FmuFile:
         return block is not None and block.get(attribute, "false") in ("true", "1")
 
     @property
+    def generated_by_smcosim(self) -> bool:
+        """Its ``generationTool`` is smcosim's export: the model description lists the
+        derivative of every continuous state, for Co-Simulation too."""
+        return (self.model_description.generationTool or "").startswith(TOOL + " ")
+
+    @property
     def pure_outputs(self) -> bool:
         """Co-Simulation, and the FMU says in our tool's annotation (written by
         :mod:`fmus.model_description` for blocks that are not sampled) that reading its

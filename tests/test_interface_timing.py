@@ -79,7 +79,8 @@ def block_scenario(master: str) -> tuple[dict, list[str]]:
                                  "offset": OFFSET}},
             "connections": connections,
             "experiment": {"stop": STOP, "step": H, "record_step": H, "master": master}}
-    record = ["ramp.y", "loop.u"] + [f"{n}.y" for n in parts
+    record = ["ramp.y", "loop.u", "direct.u", "after_first.u", "after_sum.u"] + [
+        f"{n}.y" for n in parts
                                                   if parts[n][0]["block"] != "timing_sum"]
     return data, record
 
@@ -105,6 +106,10 @@ def test_each_connection_kind_holds_the_sample_of_the_timing_table(master, tmp_p
     np.testing.assert_allclose(got["after_first.y"], integrate(seen), rtol=0, atol=1e-12)
     np.testing.assert_allclose(got["after_sum.y"], integrate(s[:-1] - seen), rtol=0,
                                atol=1e-12)
+    # a recorded input is the value held over the step (at the stop: the one exchanged)
+    np.testing.assert_allclose(got["direct.u"], s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got["after_first.u"], np.r_[seen, f[-1]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got["after_sum.u"], s - np.r_[seen, f[-1]], rtol=0, atol=1e-12)
     # delayed by 0.2 s: the source at t_k - 0.2 (the input's start value 0 before)
     np.testing.assert_allclose(got["delayed.y"], integrate(np.r_[0.0, 0.0, f[:N - 2]]),
                                rtol=0, atol=1e-12)
@@ -192,7 +197,7 @@ def test_fmus_forward_and_backward_in_the_gauss_seidel_order_as_in_fmpy(dahlquis
         "connections": [{"from": "b.y", "to": "a.u", "scale": -1.0},
                         {"from": "a.y", "to": "b.u"}],
         "experiment": {"stop": STOP, "step": H, "record_step": H, "master": master}},
-        ["a.y", "b.y"])
+        ["a.y", "b.y", "b.u"])
     a, b = np.zeros(N + 1), np.zeros(N + 1)
     a[0] = 1.0
     for k in range(N):
@@ -204,6 +209,7 @@ def test_fmus_forward_and_backward_in_the_gauss_seidel_order_as_in_fmpy(dahlquis
                                atol=1e-12)
     seen = a[1:] if master == "gauss_seidel" else a[:-1]
     np.testing.assert_allclose(got["b.y"], fmpy_integral(dahlquist, seen), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got["b.u"], np.r_[seen, a[-1]], rtol=0, atol=1e-12)  # as held
 
 
 @pytest.mark.parametrize("master", MASTERS)

@@ -175,10 +175,10 @@ def test_an_fmi3_fmu_without_fmu_state_is_native(fmus, tmp_path):
     assert not s.components["vdp"].can_rollback
     native, reference = native_and_reference(s, 1.0, algorithm="gauss_seidel")
     assert_identical(native, reference)
-    # d's input is vdp's output at the same instant; Gauss-Seidel steps d from t_n with
-    # vdp's new output at t_(n+1)
+    # Gauss-Seidel steps d from t_n with vdp's new output at t_(n+1), and d's input is
+    # recorded so (at the stop: the one exchanged there, at the same instant)
     y1 = native["vdp.y1"]
-    assert np.array_equal(native["d.u"], y1)
+    assert np.array_equal(native["d.u"], np.append(y1[1:], y1[-1]))
     stepped_with = np.append(y1[1:], np.nan)
     assert np.max(np.abs(native["d.y"] - held_first_order(stepped_with, 0.01, 1.0, 1.0))) < 1e-10
 

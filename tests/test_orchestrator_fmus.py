@@ -105,12 +105,13 @@ def test_chain_of_fmus_matches_the_analytic_discrete_solution(fmus, algorithm):
     lag = 2.0 * (1.0 - np.exp(-t / 0.5))  # lag.u unconnected: keeps its start value 2
     np.testing.assert_allclose(r["lag.y"], lag, atol=1e-12)
     np.testing.assert_allclose(r["gain.y"], 3.0 * lag, atol=1e-12)
-    np.testing.assert_allclose(r["int.u"], 3.0 * lag / 3.6, atol=1e-12)
     u = 3.0 * lag / 3.6
     if algorithm == "jacobi":  # forward rectangles: the input held from the step's start
-        expected = 1.0 + h * np.concatenate([[0.0], np.cumsum(u[:-1])])
-    else:  # Gauss-Seidel: the integrator reads the gain's output at the step's end
-        expected = 1.0 + h * np.concatenate([[0.0], np.cumsum(u[1:])])
+        held = u
+    else:  # Gauss-Seidel: the integrator reads the gain's output at the step's end (FMUs of
+        held = np.append(u[1:], u[-1])  # another tool: read after their step)
+    np.testing.assert_allclose(r["int.u"], held, atol=1e-12)  # recorded as held over the step
+    expected = 1.0 + h * np.concatenate([[0.0], np.cumsum(held[:-1])])
     np.testing.assert_allclose(r["int.x"], expected, atol=1e-12)
     exact = 1.0 + (6.0 / 3.6) * (t - 0.5 * (1.0 - np.exp(-t / 0.5)))
     assert np.max(np.abs(r["int.x"] - exact)) < 0.2  # O(h) from the held input

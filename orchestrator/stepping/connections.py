@@ -96,6 +96,11 @@ class OutputHistory:
         self.outputs.append(y.copy())
         self.inputs.append(u.copy())
 
+    def restate_inputs(self, u: np.ndarray) -> None:
+        """The inputs held from the latest communication point on are ``u`` (Gauss-Seidel set
+        them after the exchange there)."""
+        self.inputs[-1] = u.copy()
+
     def trim(self, now: int) -> None:
         """Forget entries no reader can need at or after tick ``now`` (keeps two for
         extrapolation)."""

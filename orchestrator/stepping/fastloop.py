@@ -768,6 +768,7 @@ static int step(Loop* L, int64_t tick) {
                 if (!L->peeked[src] && (s = peek(L, src, 1)) != 0)
                     return s < 0 ? s : fail(L, FAIL_OUTPUTS, src, -1, s, end, 0.0);
                 L->u[i] = L->gain[i] * L->y_peek[L->feed[i]] + L->bias[i];
+                L->u_held[i] = received(L, i);  /* recorded as held over the step */
                 L->synced[c] = 0;
             }
             /* no continuous states: it passes on its outputs at the step's start */
@@ -808,16 +809,20 @@ int fastloop_run(Loop* L, int64_t max_rows, double* rows, int64_t* n_rows) {
     *n_rows = 0;
     for (;;) {
         int64_t tick = L->tick;
+        double* row = NULL;
         if ((r = exchange(L, tick)) != OK) { *n_rows = n; return r; }
         if (tick % L->record == 0 || tick == L->stop) {
-            double* row = rows + n * (L->n_rec + 1);
+            row = rows + n * (L->n_rec + 1);
             row[0] = seconds(L, tick);
             for (j = 0; j < L->n_rec; ++j)
                 row[j + 1] = L->rec_kind[j] == 0 ? L->y[L->rec_index[j]] : L->u_held[L->rec_index[j]];
             ++n;
         }
         if (tick >= L->stop) { *n_rows = n; return DONE; }
-        if ((r = step(L, tick)) != OK) { *n_rows = n; return r; }
+        if ((r = step(L, tick)) != OK) { *n_rows = n; return r; }  /* the row as exchanged */
+        if (row)  /* the inputs held over the step (Gauss-Seidel may change them) */
+            for (j = 0; j < L->n_rec; ++j)
+                if (L->rec_kind[j]) row[j + 1] = L->u_held[L->rec_index[j]];
         if (L->stop <= tick) { *n_rows = n; return DONE; }  /* an FMU stopped at this instant */
         next_record = (tick / L->record + 1) * L->record;
         t_min = L->time[0];

@@ -193,11 +193,14 @@ class FmuSpec(ComponentSpec):
 
     @property
     def continuous_states(self) -> bool:
-        """The model description declares continuous states (FMI 1.0: its attribute
-        ``numberOfContinuousStates``; 2.0/3.0: the state derivatives of its ModelStructure). A
-        Co-Simulation FMU that lists none is taken to have none: under Gauss-Seidel its
-        outputs at the step's start are passed on, never a look-ahead."""
-        return self.file.model_description.numberOfContinuousStates > 0
+        """What the model description declares (FMI 1.0: ``numberOfContinuousStates``;
+        2.0/3.0: the state derivatives its ModelStructure lists) for Model Exchange, where
+        FMI requires it, and for the FMUs smcosim generated; True for a
+        Co-Simulation FMU of another tool, which need not list its states (pythonfmu's do
+        not). Gauss-Seidel passes on the outputs of one without states at the step's start."""
+        if self.interface == "me" or self.file.generated_by_smcosim:
+            return self.file.model_description.numberOfContinuousStates > 0
+        return True
 
     def probe(self) -> None:
         """Load the FMU's binary once per file version (InputError when it cannot be

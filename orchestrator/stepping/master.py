@@ -378,6 +378,7 @@ class _Exchange:
         outputs at the step's start for the inputs it was given (read before it stepped);
         no source takes a new sample for it (README "Interface timing")."""
         spec, component = self.specs[comp], self.comps[comp]
+        taken = False
         for port, i in spec.input_index.items():
             feed = self.feeds.get((comp, port))
             if feed is None or feed[1] != 0 or feed[0].source not in stepped \
@@ -388,6 +389,9 @@ class _Exchange:
                 stepped[conn.source] = self._outputs_after_step(conn.source, end)
             o = self.specs[conn.source].output_index[conn.source_port]
             component.u[i] = conn.convert(stepped[conn.source][o])
+            taken = True
+        if taken:  # recorded as held over the step
+            self.history[comp].restate_inputs(spec.received(component.u))
 
     def _outputs_after_step(self, comp: str, end: int) -> np.ndarray:
         """The held outputs of ``comp`` at ``end``, its time after its step, without side
@@ -503,14 +507,20 @@ def run(system, stop_time: float, *, step: float | None = None,
             check_stop()
             ex.exchange(tick)
             _read_strings(ex, texts, held, tick)
-            if tick % plan_.record == 0 or tick == end:
-                recorder.write(tb.seconds(tick), ex.sample(sig, tick))
-                if texts:
-                    recorder.write_strings(tb.seconds(tick), [held[n] for n in texts])
-                advance_to(bar, tb.seconds(tick))
+            recorded = tick % plan_.record == 0 or tick == end
             if tick >= end:
+                if recorded:
+                    _record(recorder, bar, tb.seconds(tick), ex.sample(sig, tick), texts, held)
                 break
-            ex.step(tick)
+            exchanged = ex.sample(sig, tick) if recorded else []
+            try:
+                ex.step(tick)
+            except BaseException:
+                if recorded:  # the row as exchanged: the step did not complete
+                    _record(recorder, bar, tb.seconds(tick), exchanged, texts, held)
+                raise
+            if recorded:  # the inputs held over the step (Gauss-Seidel may change them)
+                _record(recorder, bar, tb.seconds(tick), ex.sample(sig, tick), texts, held)
             stopped = _stopped(ex)
             if stopped is not None:
                 end = min(end, int(np.floor(stopped[1] / tb.tick + 1e-9)))
@@ -542,6 +552,15 @@ def run(system, stop_time: float, *, step: float | None = None,
                                                        "time": stopped[1]}}
     return recorder.close(True, _wall(started) | {"stepping_wall_time": stepping} |
                           _cost(stepping, tick, plan_.steps) | extra)
+
+
+def _record(recorder: Recorder, bar, t: float, row: list[float], texts: Sequence[str],
+            held: dict[str, str]) -> None:
+    """The recorded row at ``t`` s (and its Strings); the progress bar moves there."""
+    recorder.write(t, row)
+    if texts:
+        recorder.write_strings(t, [held[n] for n in texts])
+    advance_to(bar, t)
 
 
 def _cost(stepping: float, tick: int, steps: dict[str, int]) -> dict:
