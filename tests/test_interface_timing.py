@@ -49,6 +49,7 @@ def run_table(tmp_path: pathlib.Path, data: dict, record: list[str]) -> dict[str
 
 
 def integrator(source: str, **connection) -> tuple[dict, dict]:
+    """(an integrator component, its input's connection from ``source``)."""
     return {"block": "timing_integrator"}, {"from": source, **connection}
 
 
@@ -80,8 +81,7 @@ def block_scenario(master: str) -> tuple[dict, list[str]]:
             "connections": connections,
             "experiment": {"stop": STOP, "step": H, "record_step": H, "master": master}}
     record = ["ramp.y", "loop.u", "direct.u", "after_first.u", "after_sum.u"] + [
-        f"{n}.y" for n in parts
-                                                  if parts[n][0]["block"] != "timing_sum"]
+        f"{n}.y" for n, (comp, _) in parts.items() if comp["block"] != "timing_sum"]
     return data, record
 
 
