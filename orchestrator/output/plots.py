@@ -14,9 +14,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
 import numpy as np  # noqa: E402
 
+from orchestrator.output.decimate import kept_samples  # noqa: E402
 from orchestrator.scenarios.schema import Plot  # noqa: E402
+
+DPI = 110  #: pixels per inch of the figures and their PNG files
 
 
 class Series(Protocol):
@@ -181,7 +185,7 @@ def figure(spec: Plot, results: Mapping[str, Series],
         groups.setdefault(unit_of(results, y), []).append(y)
     if spec.kind == "time" and n == 1 and len(groups) == 2:
         return _two_units(spec, results, list(groups.values()))
-    fig, axes = plt.subplots(1, n, figsize=(6.0 + 4.0 * (n - 1), 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(6.0 + 4.0 * (n - 1), 4.5), squeeze=False, dpi=DPI)
     main = axes[0][0]
     xlabel, ylabel = _axis_labels(spec, results)
     for ax in axes[0]:
@@ -204,15 +208,14 @@ def figure(spec: Plot, results: Mapping[str, Series],
                                      ls=":", color="0.3"))
         main.annotate(f"({zoom.name})", (zoom.xlim[1], zoom.ylim[1]), fontsize=9)
     main.set_title(textwrap.fill(spec.title or spec.name, 55), fontsize=10)
-    fig.tight_layout()
-    _legend(fig, main, [main])
+    _layout(fig, main, [main])
     return fig
 
 
 def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]]):
     """A time plot of signals in two units: the second unit on a right-hand axis, each axis
     fitted to its own signals, one legend."""
-    fig, main = plt.subplots(figsize=(6.4, 4.5))
+    fig, main = plt.subplots(figsize=(6.4, 4.5), dpi=DPI)
     twin = main.twinx()
     for ax, signals, first in ((main, groups[0], 0),
                                (twin, groups[1], len(groups[0]) * len(results))):
@@ -223,21 +226,60 @@ def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]
     main.grid(True, lw=0.4, alpha=0.6)
     main.set_xlabel(_axis_labels(spec, results)[0])
     main.set_title(textwrap.fill(spec.title or spec.name, 55), fontsize=10)
-    fig.tight_layout()
-    _legend(fig, main, [main, twin])
+    _layout(fig, main, [main, twin])
     return fig
 
 
-def _legend(fig, main, axes: list) -> None:
-    """One legend of the entries of ``axes``: on ``main``, or below the figure when there
-    are more than four (many cases: not over the trajectories)."""
+def _layout(fig, main, axes: list) -> None:
+    """Lay the figure out once (no layout engine left to lay it out again when saved) with
+    one legend of the entries of ``axes`` (on ``main``, or below the axes when there are
+    more than four: many cases, not over the trajectories; the figure grows to hold it),
+    then decimate its lines to its pixels."""
     handles = [h for ax in axes for h in ax.get_legend_handles_labels()[0]]
     labels = [t for ax in axes for t in ax.get_legend_handles_labels()[1]]
     if len(labels) > 4:
-        fig.legend(handles, labels, fontsize=8, loc="upper center", ncol=min(len(labels), 3),
-                   bbox_to_anchor=(0.5, 0.0), frameon=False)
+        legend = fig.legend(handles, labels, fontsize=8, loc="lower center",
+                            ncol=min(len(labels), 3), bbox_to_anchor=(0.5, _PAD_INCHES),
+                            bbox_transform=fig.dpi_scale_trans, frameon=False)
+        box = legend.get_window_extent(fig.canvas.get_renderer())
+        width, height = fig.get_size_inches()
+        below = box.height / fig.dpi + _PAD_INCHES
+        grown = max(width, box.width / fig.dpi + 2 * _PAD_INCHES)
+        fig.set_size_inches(grown, height + below)
+        legend.set_bbox_to_anchor((grown / 2, _PAD_INCHES), transform=fig.dpi_scale_trans)
+        side = (grown - width) / 2 / grown
+        TightLayoutEngine(rect=(side, below / (height + below), 1 - side, 1)).execute(fig)
     else:
+        TightLayoutEngine(rect=None).execute(fig)  # one pass: (0, 0, 1, 1) measures twice
         main.legend(handles, labels, fontsize=8, loc="best")
+    _decimate(fig)
+
+
+_PAD_INCHES = 0.1  #: blank margin around a legend below the axes
+
+
+def _decimate(fig) -> None:
+    """Draw each solid, marker-less line of ``fig`` with only the samples its pixels show
+    (:func:`kept_samples`), in the figure's final layout; a legend placed "best" is fixed
+    first where the full data puts it."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        ax.apply_aspect()
+        legend = ax.get_legend()
+        if legend is not None:
+            box, anchor = legend.get_window_extent(renderer), legend.get_bbox_to_anchor()
+            legend.set_loc(((box.x0 - anchor.x0) / anchor.width,
+                            (box.y0 - anchor.y0) / anchor.height))
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            if line.get_linestyle() != "-" or line.get_marker() not in ("", "None", None) \
+                    or line.get_drawstyle() != "default":
+                continue
+            x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+            pixels = ax.transData.transform(np.column_stack([x, y]))
+            keep = kept_samples(pixels[:, 0], pixels[:, 1])
+            if keep.size < x.size:
+                line.set_data(x[keep], y[keep])
 
 
 def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
@@ -248,7 +290,7 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
     fig = figure(spec, results, reference, slopes)
     path = folder / f"{spec.name}.png"
     tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    fig.savefig(tmp, dpi=DPI, bbox_inches=None)
     plt.close(fig)
     tmp.replace(path)
     return path
