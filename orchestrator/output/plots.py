@@ -11,14 +11,14 @@ import textwrap
 from typing import Mapping, Protocol, Sequence
 
 import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.layout_engine import TightLayoutEngine
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
-import numpy as np  # noqa: E402
-
-from orchestrator.output.decimate import kept_samples  # noqa: E402
-from orchestrator.scenarios.schema import Plot  # noqa: E402
+from orchestrator.output.decimate import kept_samples
+from orchestrator.scenarios.schema import Plot
 
 DPI = 110  #: pixels per inch of the figures and their PNG files
 
@@ -109,7 +109,7 @@ def _axes_time(ax, spec: Plot, results: Mapping[str, Series], extent: _Extent,
                signals: list[str] | None = None, first_color: int = 0) -> None:
     """Signals over time (or over ``spec.x``); ``signals`` a subset of ``spec.y`` drawn with
     colours from ``first_color`` on (for a second y axis)."""
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     k = first_color
     for label, res in results.items():
         for ysig in signals or spec.y:
@@ -185,7 +185,8 @@ def figure(spec: Plot, results: Mapping[str, Series],
         groups.setdefault(unit_of(results, y), []).append(y)
     if spec.kind == "time" and n == 1 and len(groups) == 2:
         return _two_units(spec, results, list(groups.values()))
-    fig, axes = plt.subplots(1, n, figsize=(6.0 + 4.0 * (n - 1), 4.5), squeeze=False, dpi=DPI)
+    fig = _agg_figure(6.0 + 4.0 * (n - 1), 4.5)
+    axes = fig.subplots(1, n, squeeze=False)
     main = axes[0][0]
     xlabel, ylabel = _axis_labels(spec, results)
     for ax in axes[0]:
@@ -203,7 +204,7 @@ def figure(spec: Plot, results: Mapping[str, Series],
         ax.set_xlim(*zoom.xlim)
         ax.set_ylim(*zoom.ylim)
         ax.set_title(f"region ({zoom.name})")
-        main.add_patch(plt.Rectangle((zoom.xlim[0], zoom.ylim[0]), zoom.xlim[1] - zoom.xlim[0],
+        main.add_patch(Rectangle((zoom.xlim[0], zoom.ylim[0]), zoom.xlim[1] - zoom.xlim[0],
                                      zoom.ylim[1] - zoom.ylim[0], fill=False, lw=0.8,
                                      ls=":", color="0.3"))
         main.annotate(f"({zoom.name})", (zoom.xlim[1], zoom.ylim[1]), fontsize=9)
@@ -212,10 +213,20 @@ def figure(spec: Plot, results: Mapping[str, Series],
     return fig
 
 
+def _agg_figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches on its own Agg canvas (no pyplot: nothing
+    global to close, no interactive backend), at the dpi of its PNG file so that the layout's
+    text measurements serve the drawing."""
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]]):
     """A time plot of signals in two units: the second unit on a right-hand axis, each axis
     fitted to its own signals, one legend."""
-    fig, main = plt.subplots(figsize=(6.4, 4.5), dpi=DPI)
+    fig = _agg_figure(6.4, 4.5)
+    main = fig.subplots()
     twin = main.twinx()
     for ax, signals, first in ((main, groups[0], 0),
                                (twin, groups[1], len(groups[0]) * len(results))):
@@ -290,7 +301,6 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
     fig = figure(spec, results, reference, slopes)
     path = folder / f"{spec.name}.png"
     tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=DPI, bbox_inches=None)
-    plt.close(fig)
+    fig.savefig(tmp, dpi=DPI, bbox_inches=None, pil_kwargs={"compress_level": 3})
     tmp.replace(path)
     return path
