@@ -259,11 +259,31 @@ def _layout(fig, main, axes: list) -> None:
         fig.set_size_inches(grown, height + below)
         legend.set_bbox_to_anchor((grown / 2, _PAD_INCHES), transform=fig.dpi_scale_trans)
         side = (grown - width) / 2 / grown
-        TightLayoutEngine(rect=(side, below / (height + below), 1 - side, 1)).execute(fig)
+        _tight_layout(fig, (side, below / (height + below), 1 - side, 1))
     else:
-        TightLayoutEngine(rect=None).execute(fig)  # one pass: (0, 0, 1, 1) measures twice
+        _tight_layout(fig)
         main.legend(handles, labels, fontsize=8, loc="best")
     _decimate(fig)
+
+
+def _tight_layout(fig, rect: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
+                  ) -> None:
+    """``fig.tight_layout(rect=rect)`` measuring the axes once: matplotlib measures them a
+    second time at the same positions to fit them into ``rect`` (even the whole figure), which
+    moves the margins by the rect's and rescales the spaces between axes to the new widths."""
+    TightLayoutEngine(rect=None).execute(fig)
+    params = fig.subplotpars
+    left, bottom, right, top = rect
+    edges = {"left": left + params.left, "right": right - (1 - params.right),
+             "bottom": bottom + params.bottom, "top": top - (1 - params.top)}
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    for space, n, low, high in (("wspace", cols, "left", "right"),
+                                ("hspace", rows, "bottom", "top")):
+        if n > 1:  # the gap between axes in figure fractions, kept
+            ratio = getattr(params, space)
+            gap = ratio * (getattr(params, high) - getattr(params, low)) / (n + ratio * (n - 1))
+            edges[space] = gap / ((edges[high] - edges[low] - gap * (n - 1)) / n)
+    fig.subplots_adjust(**edges)
 
 
 _PAD_INCHES = 0.1  #: blank margin around a legend below the axes
