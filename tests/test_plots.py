@@ -109,3 +109,32 @@ def test_phase_plot_surface_slope_named_by_its_parameter_follows_the_model(monke
     wrong = CART_PHASE | {"plots": [CART_PHASE["plots"][0] | {"surface_slope": "ctrl.lamda"}]}
     code, lines, err = _surface_lines(monkeypatch, tmp_path, wrong)
     assert code == 2 and "plots.0.surface_slope" in err and "'lambda'" in err, err
+
+
+def test_many_cases_put_the_legend_below_the_axes_inside_the_image(tmp_path):
+    """More than four cases: one legend below every panel, the figure grown to hold it
+    (it used to hang outside the figure, caught by a second full render of savefig's
+    bbox_inches='tight'); the panels keep the tight layout's padding between them and the
+    size they have without the legend."""
+    from orchestrator.output.plots import figure
+
+    cases = {f"case {k} with a long label": FakeResult(2.99 + 0.004 * k) for k in range(7)}
+    spec = Plot(name="path", kind="path", x="v.x", y=["v.y"], circle=(0, 3, 3),
+                zoom=[{"name": "A", "xlim": [0, 1], "ylim": [-0.1, 0.2]},
+                      {"name": "B", "xlim": [2.8, 3.2], "ylim": [2.9, 3.1]}])
+    fig = figure(spec, cases)
+    renderer = fig.canvas.get_renderer()
+    legend = fig.legends[0].get_window_extent(renderer)
+    panels = [ax.get_tightbbox(renderer) for ax in fig.axes]
+    assert len(fig.legends[0].get_texts()) == 8  # 7 cases and the reference circle
+    assert 0 <= legend.x0 and legend.x1 <= fig.bbox.x1 and legend.y0 >= 0
+    assert all(legend.y1 < panel.y0 and 0 <= panel.x0 and panel.x1 <= fig.bbox.x1
+               and panel.y1 <= fig.bbox.y1 for panel in panels)
+    pad = 1.08 * 10 / 72 * fig.dpi  # tight_layout's default padding, 1.08 font sizes
+    gaps = [right.x0 - left.x1 for left, right in zip(panels, panels[1:])]
+    assert min(gaps) > 0 and 0.5 * pad < min(gaps) < 1.5 * pad, gaps
+    alone = figure(spec, dict(list(cases.items())[:2]))  # 3 entries: the legend on the axes
+    assert [tuple(ax.bbox.size.round()) for ax in fig.axes] == [
+        tuple(ax.bbox.size.round()) for ax in alone.axes]
+    image = mpimg.imread(draw(spec, cases, tmp_path))
+    assert image.shape[:2] == (round(fig.bbox.height), round(fig.bbox.width))

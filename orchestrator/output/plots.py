@@ -242,48 +242,38 @@ def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]
 
 
 def _layout(fig, main, axes: list) -> None:
-    """Lay the figure out once (no layout engine left to lay it out again when saved) with
-    one legend of the entries of ``axes`` (on ``main``, or below the axes when there are
-    more than four: many cases, not over the trajectories; the figure grows to hold it),
-    then decimate its lines to its pixels."""
+    """Lay the figure out once (a single measuring pass, no layout engine left to lay it out
+    again when saved) with one legend of the entries of ``axes``: on ``main``, or below the
+    axes when there are more than four (many cases: not over the trajectories), the figure
+    grown to hold it; then decimate its lines to its pixels."""
     handles = [h for ax in axes for h in ax.get_legend_handles_labels()[0]]
     labels = [t for ax in axes for t in ax.get_legend_handles_labels()[1]]
+    # rect=None: the default rect (0, 0, 1, 1) makes matplotlib measure every axes twice
+    TightLayoutEngine(rect=None).execute(fig)
     if len(labels) > 4:
         legend = fig.legend(handles, labels, fontsize=8, loc="lower center",
-                            ncol=min(len(labels), 3), bbox_to_anchor=(0.5, _PAD_INCHES),
-                            bbox_transform=fig.dpi_scale_trans, frameon=False)
-        box = legend.get_window_extent(fig.canvas.get_renderer())
-        width, height = fig.get_size_inches()
-        below = box.height / fig.dpi + _PAD_INCHES
-        grown = max(width, box.width / fig.dpi + 2 * _PAD_INCHES)
-        fig.set_size_inches(grown, height + below)
-        legend.set_bbox_to_anchor((grown / 2, _PAD_INCHES), transform=fig.dpi_scale_trans)
-        side = (grown - width) / 2 / grown
-        _tight_layout(fig, (side, below / (height + below), 1 - side, 1))
+                            ncol=min(len(labels), 3), frameon=False)
+        _grow_below(fig, legend)
     else:
-        _tight_layout(fig)
         main.legend(handles, labels, fontsize=8, loc="best")
     _decimate(fig)
 
 
-def _tight_layout(fig, rect: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
-                  ) -> None:
-    """``fig.tight_layout(rect=rect)`` measuring the axes once: matplotlib measures them a
-    second time at the same positions to fit them into ``rect`` (even the whole figure), which
-    moves the margins by the rect's and rescales the spaces between axes to the new widths."""
-    TightLayoutEngine(rect=None).execute(fig)
+def _grow_below(fig, legend) -> None:
+    """Grow ``fig`` at the bottom (and evenly at the sides if ``legend`` is wider) to hold
+    ``legend`` centred below the axes, which keep their size and place in inches."""
+    box = legend.get_window_extent(fig.canvas.get_renderer())
+    width, height = fig.get_size_inches()
+    below = box.height / fig.dpi + _PAD_INCHES
+    grown = max(width, box.width / fig.dpi + 2 * _PAD_INCHES)
+    side = (grown - width) / 2
     params = fig.subplotpars
-    left, bottom, right, top = rect
-    edges = {"left": left + params.left, "right": right - (1 - params.right),
-             "bottom": bottom + params.bottom, "top": top - (1 - params.top)}
-    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
-    for space, n, low, high in (("wspace", cols, "left", "right"),
-                                ("hspace", rows, "bottom", "top")):
-        if n > 1:  # the gap between axes in figure fractions, kept
-            ratio = getattr(params, space)
-            gap = ratio * (getattr(params, high) - getattr(params, low)) / (n + ratio * (n - 1))
-            edges[space] = gap / ((edges[high] - edges[low] - gap * (n - 1)) / n)
-    fig.subplots_adjust(**edges)
+    fig.set_size_inches(grown, height + below)
+    fig.subplots_adjust(left=(side + params.left * width) / grown,
+                        right=(side + params.right * width) / grown,
+                        bottom=(below + params.bottom * height) / (height + below),
+                        top=(below + params.top * height) / (height + below))
+    legend.set_bbox_to_anchor((grown / 2, _PAD_INCHES), transform=fig.dpi_scale_trans)
 
 
 _PAD_INCHES = 0.1  #: blank margin around a legend below the axes
