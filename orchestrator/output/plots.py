@@ -297,7 +297,7 @@ def _decimate(fig) -> None:
                     or line.get_drawstyle() != "default":
                 continue
             x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
-            pixels = ax.transData.transform(np.column_stack([x, y]))
+            pixels = line.get_transform().transform(np.column_stack([x, y]))
             keep = kept_samples(pixels[:, 0], pixels[:, 1])
             if keep.size < x.size:
                 line.set_data(x[keep], y[keep])
