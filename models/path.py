@@ -34,8 +34,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import csv
-import pathlib
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -43,6 +41,7 @@ import casadi as ca
 import numpy as np
 
 from models.block import POSITIVE, Block, BlockBuilder
+from models.columns import read_table
 from models.errors import InputError
 from models.registry import register
 
@@ -308,18 +307,11 @@ def spline_table(points: Sequence[Sequence[float]] = ((0, 0), (5, 0), (10, 3), (
 
 
 def table_points(file: str) -> np.ndarray:
-    """[x, y] points [m] of a CSV file with columns ``x`` and ``y`` (a header row)."""
-    path = pathlib.Path(file)
-    try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            rows = list(csv.DictReader(handle))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the path table ({exc.strerror or exc})") from None
-    try:
-        return np.array([[float(r["x"]), float(r["y"])] for r in rows])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{path}: a path table is a CSV file with a header 'x,y' and one "
-                         f"point in m per row") from None
+    """[x, y] points [m] of a CSV file with columns ``x`` and ``y`` (a header row; units in
+    the header, ``x [mm]``, are converted to m)."""
+    table = read_table(file, f"path table {file}")
+    columns = table.in_units({"x": "m", "y": "m"})
+    return np.column_stack([columns["x"], columns["y"]])
 
 
 def table_table(file: str = "", smoothing: float | None = None, closed: bool = False,

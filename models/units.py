@@ -79,3 +79,24 @@ def base_exponents(unit: str) -> tuple[dict[str, int], float]:
     if rad_power:
         exps["rad"] = rad_power
     return {k: v for k, v in exps.items() if v}, float(q.magnitude)
+
+
+def cycles(unit: str | pint.Unit) -> float:
+    """The power of Hz (cycles per second: hertz, kHz, ...) in a unit as written: 1 for "Hz",
+    -1 for "s/cycle"... pint reads 1 Hz as 1/s, the same as 1 rad/s; a user means one cycle,
+    2 pi rad, per second. Counting the Hz of each side tells the two apart."""
+    u = parse(unit) if isinstance(unit, str) else unit
+    return float(sum(power for name, power in u._units.items() if name.endswith("hertz")))
+
+
+def cycle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
+    """Why a quantity in ``a`` is not one in ``b`` although pint converts them with a factor
+    of 1 or (2 pi)^k off: their powers of Hz differ (Hz vs rad/s or 1/s: a frequency vs an
+    angular frequency, 2 pi apart). None when they agree or are not compatible at all."""
+    ua = parse(a) if isinstance(a, str) else a
+    ub = parse(b) if isinstance(b, str) else b
+    if ua.dimensionality != ub.dimensionality or cycles(ua) == cycles(ub):
+        return None
+    return (f"'{ua:~}' and '{ub:~}' differ in cycles: pint takes 1 Hz as 1 rad/s (and 1/s), "
+            f"but one cycle per second is 2 pi rad/s - a frequency in Hz is "
+            f"(angular frequency)/(2*pi)")

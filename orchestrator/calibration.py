@@ -38,22 +38,23 @@ Output folder ``DIR``: ``fit.json`` / ``tune.json`` (everything below), ``fit.md
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 import pathlib
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
 import yaml
 
+from models.columns import CsvTable, read_table
 from models.errors import InputError, SimulationFailure
 from models.strict_json import write_json
-from orchestrator.scenarios.build import build_system, recorded_signals, signal_exists
+from orchestrator.scenarios.build import (build_system, port_unit, recorded_signals,
+                                          signal_exists)
 from orchestrator.stepping.components import BlockSpec
-from orchestrator.output.formats import read_result, split_label
+from orchestrator.output.formats import read_result
 from orchestrator.runner import slug
 from orchestrator.stepping.master import Interrupted
 from orchestrator.scenarios.schema import (Scenario, SourceMap, apply_overrides, case_labels,
@@ -179,12 +180,24 @@ def parse_quantity(text: str, option: str, scenario: Scenario,
 
 @dataclass
 class Data:
-    """Measured trajectories: times (s) and one array per signal."""
+    """Measured trajectories: times (s) and one array per signal (in the ports' units once
+    :meth:`in_port_units` converted them from the units of the file's header)."""
 
     path: pathlib.Path
     time: np.ndarray
     signals: dict[str, np.ndarray]
     lines: list[int] = field(default_factory=list)  # the file's line of every sample
+    table: CsvTable | None = None  # the file as read (headers with their units)
+    time_column: str = "time"
+
+    def in_port_units(self, port_units: dict[str, str | None]) -> "Data":
+        """The data with the time in s and every signal converted from its header's unit to
+        its port's (InputError naming a column that does not convert)."""
+        if self.table is None:
+            return self
+        converted = self.table.in_units({self.time_column: "s"} | {
+            s: port_units.get(s) for s in self.signals})
+        return replace(self, time=converted.pop(self.time_column), signals=converted)
 
     def check_inside(self, stop: float, case: str) -> None:
         """InputError naming the file's first sample outside the simulated span [0, stop] s
@@ -202,37 +215,20 @@ class Data:
 
 def read_data(path: str | os.PathLike, signals: Sequence[str]) -> Data:
     """A CSV with a header (``time [s],motor.flange.w [rad/s],...``; units optional); the time
-    column is the one named ``time`` (else the first); ``signals`` must be columns."""
+    column is the one named ``time`` (else the first), converted to s; ``signals`` must be
+    columns (in the units of their headers until :meth:`Data.in_port_units`)."""
     path = pathlib.Path(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            rows, lines = [], []
-            for row in reader:
-                rows.append(row)
-                lines.append(reader.line_num)
-    except OSError as exc:
-        raise InputError(f"--data {path}: cannot read the file ({exc.strerror or exc})") \
-            from None
-    if len(rows) < 3:
-        raise InputError(f"--data {path}: expected a header and at least two rows of numbers")
-    names = [split_label(h)[0].strip() for h in rows[0]]
-    t_col = names.index("time") if "time" in names else 0
-    try:
-        table = np.array([[float(v) for v in row] for row in rows[1:] if row], dtype=float)
-        lines = [n for n, row in zip(lines[1:], rows[1:]) if row]
-    except ValueError as exc:
-        raise InputError(f"--data {path}: a value is not a number ({exc})") from None
-    if table.shape[1] != len(names) or not np.all(np.isfinite(table)):
-        raise InputError(f"--data {path}: every row needs {len(names)} finite numbers")
-    time = table[:, t_col]
+    table = read_table(path, f"--data {path}", min_rows=2)
+    t_col = "time" if "time" in table.names else table.names[0]
+    time = table.values[:, table.names.index(t_col)]
     if np.any(np.diff(time) <= 0):
-        raise InputError(f"--data {path}: column '{names[t_col]}' (time) must increase")
-    missing = [s for s in signals if s not in names]
-    if missing or not signals:
-        raise InputError(f"--data {path}: --signals {missing or '(none)'} not among the "
-                         f"columns {names[:t_col] + names[t_col + 1:]}")
-    return Data(path, time, {s: table[:, names.index(s)] for s in signals}, lines)
+        raise InputError(f"--data {path}: column '{table.header(t_col)}' (time) must increase")
+    if not signals:
+        raise InputError(f"--data {path}: --signals (none) given; name columns of "
+                         f"{[n for n in table.names if n != t_col]}")
+    table.require(list(signals), "--signals")
+    return Data(path, time, {s: table.values[:, table.names.index(s)] for s in signals},
+                list(table.lines), table, t_col)
 
 
 def thesis_targets(scenario: Scenario) -> list[str]:
@@ -417,7 +413,6 @@ def make_problem(scenario: Scenario, folder: pathlib.Path, params: Sequence[str]
                              f"{labels}")
         found = {" / ".join(p for p in (r, c) if p) or scenario.name: s
                  for r, c, s in cases(scenario)}
-        problem.data.check_inside(found[problem.case].experiment.stop, problem.case)
         system = build_system(found[problem.case], SourceMap(), folder)
         recorded = recorded_signals(found[problem.case], system)
         for s in problem.data.signals:
@@ -428,6 +423,9 @@ def make_problem(scenario: Scenario, folder: pathlib.Path, params: Sequence[str]
             if s not in recorded:
                 raise InputError(f"--signals {s}: the scenario does not record it; add it to "
                                  f"'record' (recorded: {recorded})")
+        problem.data = problem.data.in_port_units(
+            {s: port_unit(system, s) for s in problem.data.signals})
+        problem.data.check_inside(found[problem.case].experiment.stop, problem.case)
     return problem
 
 

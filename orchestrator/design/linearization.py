@@ -119,7 +119,7 @@ def interconnected_state_space(scenario, folder, perturb: str | None = None,
                                             block.input_vector(), block.parameter_vector())
             residual = max(residual, float(np.max(np.abs(np.array(rate).ravel()), initial=0.0)))
     for name, stim in scenario.stimuli.items():
-        parts[name] = linearize(stimulus_block(name, stim))
+        parts[name] = linearize(stimulus_block(name, stim, pathlib.Path(folder)))
     A = scipy.linalg.block_diag(*[p.A for p in parts.values()])
     B = scipy.linalg.block_diag(*[p.B for p in parts.values()])
     C = scipy.linalg.block_diag(*[p.C for p in parts.values()])

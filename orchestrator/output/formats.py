@@ -30,6 +30,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from models import strict_json
+from models.columns import split_header
 from models.errors import InputError
 from orchestrator.output.result import Result
 
@@ -41,9 +42,6 @@ MATLAB_KEYWORDS = frozenset(
     "parfor persistent return spmd switch try while".split())
 #: variables of a .mat file that hold something other than a signal
 MAT_RESERVED = ("time", "units", "names")
-
-_HEADER = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
-
 
 def _atomic(path: str | os.PathLike, write: Callable[[pathlib.Path], None]) -> pathlib.Path:
     """Call ``write(tmp)`` then rename ``tmp`` to ``path``; the suffix is kept for writers
@@ -62,14 +60,6 @@ def _atomic(path: str | os.PathLike, write: Callable[[pathlib.Path], None]) -> p
 def column_label(name: str, unit: str | None) -> str:
     """Header of one CSV column: ``name [unit]`` (``[]`` when the unit is unknown)."""
     return f"{name} [{unit if unit is not None else ''}]"
-
-
-def split_label(label: str) -> tuple[str, str | None]:
-    """``"motor.flange.w [rad/s]"`` -> ("motor.flange.w", "rad/s"); no brackets -> unit None."""
-    match = _HEADER.match(label.strip())
-    if match is None:
-        return label.strip(), None
-    return match["name"], match["unit"] or None
 
 
 # ----------------------------------------------------------------------------- CSV
@@ -101,7 +91,7 @@ def read_csv(path: str | os.PathLike) -> Result:
     except (OSError, ValueError, StopIteration) as exc:
         raise InputError(f"{path}: not a result CSV with a 'name [unit]' header row and "
                          f"numeric rows ({exc})") from None
-    labels = [split_label(h) for h in header]
+    labels = [split_header(h) for h in header]
     if not labels or labels[0][0] != "time" or data.shape[1] != len(labels):
         raise InputError(f"{path}: expected a first column 'time [s]' and {len(labels)} "
                          f"numeric columns per row")
@@ -250,4 +240,4 @@ def read_result(path: str | os.PathLike) -> Result:
 
 __all__ = ["write_csv", "read_csv", "write_parquet", "read_parquet", "write_mat", "read_mat",
            "matlab_names", "to_structured", "from_structured", "to_dataframe", "write_result",
-           "read_result", "column_label", "split_label"]
+           "read_result", "column_label"]

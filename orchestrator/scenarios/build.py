@@ -76,7 +76,7 @@ def build_system(scenario: Scenario, sources: SourceMap | None = None,
                     print(f"warning: component '{name}': {warning}", file=sys.stderr)
     for name, stim in scenario.stimuli.items():
         with located(sources, ("stimuli", name)):
-            system.add_block(name, stimulus_block(name, stim), step=exp.step)
+            system.add_block(name, stimulus_block(name, stim, folder), step=exp.step)
     for i, con in enumerate(scenario.connections):
         with located(sources, ("connections", i)):
             hold = "zoh" if con.extrapolation == "hold" else "linear"
@@ -190,8 +190,14 @@ def check_mode(scenario: Scenario, system: System, sources: SourceMap) -> None:
 
 def signal_exists(system: System, address: str) -> None:
     """InputError unless ``address`` names an output or input port of a component."""
+    port_unit(system, address)
+
+
+def port_unit(system: System, address: str) -> str | None:
+    """The unit of the port ``address`` (None: it declares none); InputError when there is
+    no such port."""
     comp, port = split_address(address)
-    system.component(comp).port(port)
+    return system.component(comp).port(port)[1].unit
 
 
 def _check_signals(scenario: Scenario, system: System, sources: SourceMap) -> None:

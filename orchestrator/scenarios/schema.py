@@ -128,11 +128,19 @@ class Stimulus(_Strict):
     times: list[float] = Field(default_factory=list)
     values: list[float] = Field(default_factory=list)
     interpolation: Literal["linear", "hold"] = "linear"
+    file: str | None = Field(None, description="table: a CSV file (relative to the scenario "
+                                               "file) with a time column and 'column'")
+    column: str | None = Field(None, description="table: the column of 'file' giving y")
     unit: str = "1"
 
     @model_validator(mode="after")
     def _table(self) -> "Stimulus":
-        if self.type == "table":
+        if (self.file is not None or self.column is not None) and (
+                self.type != "table" or self.file is None or self.column is None
+                or self.times or self.values):
+            raise ValueError("'file' and 'column' go together, on a table without 'times' "
+                             "and 'values' (read from the file's time column and 'column')")
+        if self.type == "table" and self.file is None:
             if len(self.times) < 1 or len(self.times) != len(self.values):
                 raise ValueError("a table needs 'times' and 'values' of the same non-zero length")
             if any(b < a for a, b in zip(self.times, self.times[1:])) or any(
@@ -758,7 +766,7 @@ def _load_raw(path: pathlib.Path, sources: SourceMap, chain: tuple = ()) -> dict
 
 def rebase_paths(data: dict, base_folder: pathlib.Path, folder: pathlib.Path) -> None:
     """The relative file paths of scenario data ``data`` (a component's ``fmu``, a block's
-    ``options.file``, the ``libraries``), relative to ``base_folder``, rewritten relative to
+    ``options.file``, a table stimulus's ``file``, the ``libraries``), relative to ``base_folder``, rewritten relative to
     ``folder``: a base scenario's for the file that extends it from another folder, the --set
     overrides written into a file that extends the scenario (design_point.yaml,
     fitted.yaml)."""
@@ -767,6 +775,9 @@ def rebase_paths(data: dict, base_folder: pathlib.Path, folder: pathlib.Path) ->
     for comp in components.values() if isinstance(components, dict) else ():
         options = comp.get("options") if isinstance(comp, dict) else None
         holders += [(comp, "fmu"), (options, "file")]
+    stimuli = data.get("stimuli")
+    holders += [(stim, "file") for stim in stimuli.values()] if isinstance(stimuli, dict) \
+        else []
     libraries = data.get("libraries")
     holders += [(libraries, i) for i in range(len(libraries))] \
         if isinstance(libraries, list) else []

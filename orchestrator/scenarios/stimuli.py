@@ -9,15 +9,20 @@ so it is stepped, fused, linearised and exported exactly like any other block:
 * sine: y = offset + amplitude sin(2 pi frequency t + phase)
 * table: piecewise linear through (times, values) ("linear"), or held at each value until the
   next time ("hold"); constant beyond both ends. A time given twice is a step: the later
-  value holds from that instant on (the usual encoding of a step in input files).
+  value holds from that instant on (the usual encoding of a step in input files). The times
+  and values may come from a CSV file (``file``, ``column``): its header's units are converted
+  to s and to the stimulus's unit (:mod:`models.columns`).
 """
 from __future__ import annotations
 
 import math
+import pathlib
 
 import casadi as ca
 
 from models.block import Block, BlockBuilder
+from models.columns import read_table
+from models.errors import InputError
 from orchestrator.scenarios.schema import Stimulus
 
 #: the keys of each stimulus type: key -> (unit, with "U" for the stimulus's ``unit``;
@@ -33,7 +38,10 @@ STIMULUS_KEYS: dict[str, dict[str, tuple[str, str]]] = {
              "phase": ("rad", "phase at t = 0"), "offset": ("U", "mean value")},
     "table": {"times": ("s", "sample times, strictly increasing"),
               "values": ("U", "y at those times"),
-              "interpolation": ("-", "'linear' between samples or 'hold' until the next")},
+              "interpolation": ("-", "'linear' between samples or 'hold' until the next"),
+              "file": ("-", "instead of times/values: a CSV file (header 'time [s],u [V]', "
+                            "units converted to s and U)"),
+              "column": ("-", "the column of 'file' giving the values")},
 }
 
 
@@ -62,8 +70,32 @@ def stimulus_expression(stim: Stimulus, t: ca.SX) -> ca.SX:
     return ca.if_else(t < times[0], values[0], expr)
 
 
-def stimulus_block(name: str, stim: Stimulus) -> Block:
-    """A source block named ``name`` whose output ``y`` follows ``stim``."""
+def table_of_file(name: str, stim: Stimulus, folder: pathlib.Path) -> Stimulus:
+    """The table stimulus ``stim`` with the times and values of its CSV file (relative to
+    ``folder``): the time column (``time``, else the first) in s and ``column`` in the
+    stimulus's ``unit`` (when it gives none, the column's header unit)."""
+    path = pathlib.Path(stim.file)
+    path = path if path.is_absolute() else folder / path
+    table = read_table(path, f"stimulus '{name}': file {path}")
+    table.require([stim.column], "'column'")
+    t_col = "time" if "time" in table.names else table.names[0]
+    unit = stim.unit if "unit" in stim.model_fields_set else \
+        table.units[table.names.index(stim.column)] or stim.unit
+    columns = table.in_units({t_col: "s", stim.column: unit})
+    try:
+        return Stimulus(**stim.model_dump(exclude={"file", "column"})
+                        | {"times": columns[t_col].tolist(),
+                           "values": columns[stim.column].tolist(), "unit": unit})
+    except ValueError as exc:
+        problem = exc.errors()[0]["msg"] if hasattr(exc, "errors") else str(exc)
+        raise InputError(f"stimulus '{name}': file {path}: {problem}") from None
+
+
+def stimulus_block(name: str, stim: Stimulus, folder: pathlib.Path | None = None) -> Block:
+    """A source block named ``name`` whose output ``y`` follows ``stim`` (a table's file is
+    read relative to ``folder``, the scenario's; default: the working folder)."""
+    if stim.file is not None:
+        stim = table_of_file(name, stim, folder or pathlib.Path.cwd())
     b = BlockBuilder("stimulus", stim.type, f"stimulus '{name}': {stim.type} signal")
     b.output("y", stim.unit, stimulus_expression(stim, b.t), f"{stim.type} signal")
     return b.build()
