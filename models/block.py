@@ -28,7 +28,7 @@ from typing import Callable, Iterable, Mapping
 import casadi as ca
 import numpy as np
 
-from models import units
+from models import unit_check, units
 from models.errors import InputError
 
 #: Connector kinds: role -> (unit, "flow" or "effort"). Flow variables (speed, current) and
@@ -394,6 +394,7 @@ class BlockBuilder:
         self._groups: dict[str, list[tuple[Variable, ca.SX]]] = {
             "states": [], "discrete_states": [], "inputs": [], "parameters": []}
         self._derived: list[tuple[Variable, ca.SX, ca.SX]] = []
+        self._constants: list[tuple[Variable, ca.SX]] = []
         self._outputs: list[tuple[Variable, ca.SX]] = []
         self._ode: dict[str, ca.SX] = {}
         self._update: dict[str, ca.SX] = {}
@@ -437,7 +438,7 @@ class BlockBuilder:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
         units.parse(unit)
         expr = ca.SX(expr)
-        known = {v.name for v, _ in self._groups["parameters"]} | {
+        known = {v.name for v, _ in self._groups["parameters"] + self._constants} | {
             v.name for v, _, _ in self._derived}
         foreign = sorted(s.name() for s in ca.symvar(expr) if s.name() not in known)
         if foreign:
@@ -448,6 +449,18 @@ class BlockBuilder:
         text = formula if formula is not None else str(expr)
         self._derived.append((Variable(name, unit, 0.0, description, min, max, text), sym,
                               expr))
+        return sym
+
+    def constant(self, name: str, unit: str, value: float, description: str) -> ca.SX:
+        """Declare a fixed number with a unit (a physical constant, the weight of a sum of
+        quantities of different units) and return its symbol: the unit check reads it in
+        ``unit``, the block computes with ``value``. Not a parameter: it cannot be set."""
+        if name in self._names:
+            raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
+        units.parse(unit)
+        self._names.add(name)
+        sym = ca.SX.sym(name)
+        self._constants.append((Variable(name, unit, float(value), description), sym))
         return sym
 
     def state(self, name: str, unit: str, start: float, description: str,
@@ -513,8 +526,36 @@ class BlockBuilder:
         invalid; it runs whenever values are changed with :meth:`Block.with_values`."""
         self._checks.append(rule)
 
+    def _check_units(self) -> None:
+        """BlockDefinitionError naming the equation whose units do not fit its declaration
+        (the checks of YAML equations, :mod:`models.unit_check`): derived parameters,
+        derivatives (the state's unit per s), updates and outputs."""
+        if not unit_check.wanted():
+            return
+        g = self._groups
+        symbols = [(self.t, "s")] + [(sym, v.unit) for group in g.values()
+                                     for v, sym in group] + \
+            [(sym, v.unit) for v, sym, _ in self._derived] + \
+            [(sym, v.unit) for v, sym in self._constants]
+        checker = unit_check.Units.of(symbols)
+        per_second = units.parse("1/s")
+        equations = [(expr, v.unit, f"derived parameter '{v.name}'")
+                     for v, _, expr in self._derived] + \
+            [(self._ode[v.name], units.parse(v.unit) * per_second, f"der({v.name})")
+             for v, _ in g["states"]] + \
+            [(self._update[v.name], v.unit, f"the update of '{v.name}'")
+             for v, _ in g["discrete_states"]] + \
+            [(expr[i], v.unit, f"output '{v.name}'") for v, expr in self._outputs
+             for i in range(expr.numel())]
+        for expr, unit, what in equations:
+            try:
+                checker.require(expr, unit, what)
+            except unit_check.ExpressionError as exc:
+                where = "" if what in str(exc) else f"{what}: "
+                raise BlockDefinitionError(f"{self.name}/{self.level}: {where}{exc}") from None
+
     def build(self) -> Block:
-        """Check completeness and return the immutable block."""
+        """Check completeness and units and return the immutable block."""
         g = self._groups
         missing = [v.name for v, _ in g["states"] if v.name not in self._ode]
         if missing:
@@ -543,10 +584,16 @@ class BlockBuilder:
             resolved.append(ca.substitute(expr, vec(earlier), vec(resolved)) if earlier
                             else expr)
         derived_expr = vec(resolved)
+        self._check_units()
         if self._derived:
             syms = vec(s for _, s, _ in self._derived)
             ode, output, update = (ca.substitute(e, syms, derived_expr)
                                    for e in (ode, output, update))
+        if self._constants:
+            syms = vec(s for _, s in self._constants)
+            values = vec(ca.SX(v.start) for v, _ in self._constants)
+            ode, output, update, derived_expr = (ca.substitute(e, syms, values) for e in
+                                                 (ode, output, update, derived_expr))
         allowed = ca.vertcat(self.t, x, z, u, p)
         for label, expr in (("equations", ode), ("outputs", output), ("updates", update)):
             free = [s.name() for s in ca.symvar(expr)

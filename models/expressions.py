@@ -19,125 +19,38 @@ import ast
 import keyword
 import math
 import re
-from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import casadi as ca
 import pint
 
+from models import unit_rules as rules
 from models import units
 from models.block import clip, saturation
+from models.unit_rules import DIMENSIONLESS, ExpressionError, Value
 
 #: longest expression text accepted (characters)
 MAX_LENGTH = 10_000
-
-
-class ExpressionError(ValueError):
-    """An expression that cannot be parsed, names an unknown symbol or mixes units."""
-
-
-@dataclass(frozen=True)
-class Value:
-    """A translated sub-expression: CasADi expression and unit (None: a bare literal)."""
-
-    expr: ca.SX
-    unit: pint.Unit | None
-    text: str
-
-
-_DIMENSIONLESS = units.parse("1")
 
 
 def _sat(value: ca.SX, phi: ca.SX | None = None) -> ca.SX:
     return clip(value, -1.0, 1.0) if phi is None else saturation(value, phi)
 
 
-def _dimensionless(name: str, args: list[Value]) -> pint.Unit:
-    for a in args:
-        _require(a, _DIMENSIONLESS, f"the argument of {name}")
-    return _DIMENSIONLESS
-
-
-def _ratio(name: str, args: list[Value]) -> pint.Unit:
-    _common(name, args)
-    return _DIMENSIONLESS
-
-
-def _sign(name: str, args: list[Value]) -> pint.Unit:
-    return _DIMENSIONLESS
-
-
-def _sqrt(name: str, args: list[Value]) -> pint.Unit | None:
-    unit = args[0].unit
-    return None if unit is None else unit ** 0.5
-
-
-def _if_else(name: str, args: list[Value]) -> pint.Unit | None:
-    return _common(name, args[1:])
-
-
-def _sat_unit(name: str, args: list[Value]) -> pint.Unit:
-    if len(args) == 1:
-        return _dimensionless(name, args)
-    return _ratio(name, args)
-
-
-def _label(unit: pint.Unit | None) -> str:
-    if unit is None:
-        return "a number"
-    text = f"{unit:~}"
-    return text if text else "1 (dimensionless)"
-
-
-def _factor(a: pint.Unit, b: pint.Unit) -> float | None:
-    """value_in_b = factor * value_in_a, or None when the dimensions differ."""
-    try:
-        return float((1.0 * a).to(b).magnitude)
-    except pint.DimensionalityError:
-        return None
-
-
-def _require(value: Value, unit: pint.Unit, what: str) -> None:
-    if value.unit is None:
-        return
-    factor = _factor(value.unit, unit)
-    if factor is None or abs(factor - 1.0) > 1e-12:
-        scale = "" if factor is None else f" (a factor of {factor:g} apart; convert explicitly)"
-        raise ExpressionError(f"unit mismatch: {what} must be in {_label(unit)}, but "
-                              f"'{value.text}' is in {_label(value.unit)}{scale}")
-
-
-def _common(what: str, args: list[Value]) -> pint.Unit | None:
-    """The unit all ``args`` share (literals adopt it); ExpressionError when they differ."""
-    known = [a for a in args if a.unit is not None]
-    if not known:
-        return None
-    first = known[0]
-    for other in known[1:]:
-        factor = _factor(other.unit, first.unit)
-        if factor is None or abs(factor - 1.0) > 1e-12:
-            scale = "" if factor is None else f" (a factor of {factor:g} apart)"
-            raise ExpressionError(
-                f"unit mismatch in {what}: '{first.text}' is in {_label(first.unit)} but "
-                f"'{other.text}' is in {_label(other.unit)}{scale}")
-    return first.unit
-
-
 #: function name -> (CasADi implementation, allowed argument counts, unit rule)
-FUNCTIONS: dict[str, tuple[Callable[..., ca.SX], tuple[int, ...],
-                           Callable[[str, list[Value]], pint.Unit | None]]] = {
-    "sin": (ca.sin, (1,), _dimensionless), "cos": (ca.cos, (1,), _dimensionless),
-    "tan": (ca.tan, (1,), _dimensionless), "asin": (ca.asin, (1,), _dimensionless),
-    "acos": (ca.acos, (1,), _dimensionless), "atan": (ca.atan, (1,), _dimensionless),
-    "sinh": (ca.sinh, (1,), _dimensionless), "cosh": (ca.cosh, (1,), _dimensionless),
-    "tanh": (ca.tanh, (1,), _dimensionless), "exp": (ca.exp, (1,), _dimensionless),
-    "log": (ca.log, (1,), _dimensionless), "log10": (ca.log10, (1,), _dimensionless),
-    "sqrt": (ca.sqrt, (1,), _sqrt), "abs": (ca.fabs, (1,), _common),
-    "sign": (ca.sign, (1,), _sign), "min": (ca.fmin, (2,), _common),
-    "max": (ca.fmax, (2,), _common), "clip": (clip, (3,), _common),
-    "sat": (_sat, (1, 2), _sat_unit), "if_else": (ca.if_else, (3,), _if_else),
-    "atan2": (ca.atan2, (2,), _ratio), "hypot": (lambda a, b: ca.sqrt(a * a + b * b), (2,),
-                                                  _common),
+FUNCTIONS: dict[str, tuple[Callable[..., ca.SX], tuple[int, ...], rules.Rule | None]] = {
+    "sin": (ca.sin, (1,), rules.dimensionless), "cos": (ca.cos, (1,), rules.dimensionless),
+    "tan": (ca.tan, (1,), rules.dimensionless), "asin": (ca.asin, (1,), rules.dimensionless),
+    "acos": (ca.acos, (1,), rules.dimensionless), "atan": (ca.atan, (1,), rules.dimensionless),
+    "sinh": (ca.sinh, (1,), rules.dimensionless), "cosh": (ca.cosh, (1,), rules.dimensionless),
+    "tanh": (ca.tanh, (1,), rules.dimensionless), "exp": (ca.exp, (1,), rules.dimensionless),
+    "log": (ca.log, (1,), rules.dimensionless), "log10": (ca.log10, (1,), rules.dimensionless),
+    "sqrt": (ca.sqrt, (1,), rules.square_root), "abs": (ca.fabs, (1,), rules.common),
+    "sign": (ca.sign, (1,), rules.sign), "min": (ca.fmin, (2,), rules.common),
+    "max": (ca.fmax, (2,), rules.common), "clip": (clip, (3,), rules.common),
+    "sat": (_sat, (1, 2), rules.saturation), "if_else": (ca.if_else, (3,), rules.branches),
+    "atan2": (ca.atan2, (2,), rules.ratio), "hypot": (lambda a, b: ca.sqrt(a * a + b * b),
+                                                      (2,), rules.common),
     "pow": (lambda a, b: a ** b, (2,), None),  # handled like '**'
 }
 
@@ -225,11 +138,11 @@ class Translator:
         if isinstance(node, ast.UnaryOp):
             operand = self._node(node.operand, text)
             if isinstance(node.op, ast.USub):
-                return Value(-operand.expr, operand.unit, seg)
+                return Value(-operand.expr, operand.unit, seg, operand.pi_power)
             if isinstance(node.op, ast.UAdd):
-                return Value(operand.expr, operand.unit, seg)
+                return Value(operand.expr, operand.unit, seg, operand.pi_power)
             if isinstance(node.op, ast.Not):
-                return Value(ca.logic_not(operand.expr), _DIMENSIONLESS, seg)
+                return Value(ca.logic_not(operand.expr), DIMENSIONLESS, seg)
         if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
             return self._binary(node, seg, text)
         if isinstance(node, ast.BoolOp):
@@ -238,7 +151,7 @@ class Translator:
             expr = values[0].expr
             for v in values[1:]:
                 expr = op(expr, v.expr)
-            return Value(expr, _DIMENSIONLESS, seg)
+            return Value(expr, DIMENSIONLESS, seg)
         if isinstance(node, ast.Compare):
             left = self._node(node.left, text)
             expr = None
@@ -246,12 +159,12 @@ class Translator:
                 if type(op) not in _COMPARE:
                     break
                 right = self._node(right_node, text)
-                _common(f"the comparison '{seg}'", [left, right])
+                rules.common(f"the comparison '{seg}'", [left, right])
                 part = _COMPARE[type(op)](left.expr, right.expr)
                 expr = part if expr is None else ca.logic_and(expr, part)
                 left = right
             else:
-                return Value(expr, _DIMENSIONLESS, seg)
+                return Value(expr, DIMENSIONLESS, seg)
         if isinstance(node, ast.IfExp):
             return self._call_function("if_else", [node.test, node.body, node.orelse], seg, text)
         if isinstance(node, ast.Call):
@@ -268,7 +181,8 @@ class Translator:
             sym, unit = self.symbols[name]
             return Value(sym, unit, seg)
         if name in CONSTANTS:
-            return Value(ca.SX(CONSTANTS[name]), _DIMENSIONLESS, seg)
+            return Value(ca.SX(CONSTANTS[name]), DIMENSIONLESS, seg,
+                         1.0 if name == "pi" else 0.0)
         raise ExpressionError(f"unknown symbol '{name}' in '{text}'; expected one of the "
                               f"declared names {sorted(self.symbols)} or the constant 'pi'")
 
@@ -276,27 +190,30 @@ class Translator:
         left, right = self._node(node.left, text), self._node(node.right, text)
         op = _BINARY[type(node.op)]
         if op in "+-":
-            unit = _common(f"'{seg}'", [left, right])
+            unit = rules.common(f"'{seg}'", [left, right])
             expr = left.expr + right.expr if op == "+" else left.expr - right.expr
-            return Value(expr, unit, seg)
+            return Value(expr, unit, seg, rules.common_pi_power([left, right]))
         if op == "**":
             return self._power(left, right, seg, text)
-        lu = left.unit if left.unit is not None else _DIMENSIONLESS
-        ru = right.unit if right.unit is not None else _DIMENSIONLESS
+        lu = left.unit if left.unit is not None else DIMENSIONLESS
+        ru = right.unit if right.unit is not None else DIMENSIONLESS
         unit = None if left.unit is None and right.unit is None else (
             lu * ru if op == "*" else lu / ru)
         expr = left.expr * right.expr if op == "*" else left.expr / right.expr
-        return Value(expr, unit, seg)
+        pi_power = left.pi_power + (right.pi_power if op == "*" else -right.pi_power)
+        return Value(expr, unit, seg, pi_power)
 
     def _power(self, base: Value, exponent: Value, seg: str, text: str) -> Value:
-        _require(exponent, _DIMENSIONLESS, f"the exponent in '{seg}'")
+        rules.require(exponent, DIMENSIONLESS, f"the exponent in '{seg}'")
         expr = base.expr ** exponent.expr
+        power = float(ca.DM(exponent.expr)) if exponent.expr.is_constant() else None
         if base.unit is None or base.unit.dimensionless:
-            return Value(expr, base.unit, seg)
-        if not exponent.expr.is_constant():
-            raise ExpressionError(f"'{seg}' in '{text}': a quantity in {_label(base.unit)} "
-                                  f"can only be raised to a number, not to '{exponent.text}'")
-        return Value(expr, base.unit ** float(ca.DM(exponent.expr)), seg)
+            return Value(expr, base.unit, seg, 0.0 if power is None else base.pi_power * power)
+        if power is None:
+            raise ExpressionError(f"'{seg}' in '{text}': a quantity in "
+                                  f"{rules.label(base.unit)} can only be raised to a number, "
+                                  f"not to '{exponent.text}'")
+        return Value(expr, base.unit ** power, seg, base.pi_power * power)
 
     def _call(self, node: ast.Call, seg: str, text: str) -> Value:
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
@@ -322,12 +239,13 @@ class Translator:
             unit = rule(f"{name}()", args)
         except ExpressionError as exc:
             raise ExpressionError(f"{exc} (in '{text}')") from None
-        return Value(impl(*[a.expr for a in args]), unit, seg)
+        return Value(impl(*[a.expr for a in args]), unit, seg,
+                     rules.result_pi_power(rule, args))
 
 
 def require_unit(value: Value, unit: str | pint.Unit, what: str) -> None:
     """ExpressionError unless ``value`` is in ``unit`` (same dimension, factor 1)."""
-    _require(value, units.parse(unit) if isinstance(unit, str) else unit, what)
+    rules.require(value, units.parse(unit) if isinstance(unit, str) else unit, what)
 
 
 def names_in(text: str) -> set[str]:

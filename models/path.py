@@ -366,14 +366,17 @@ def _sampled_block(level: str, description: str, table: PathTable,
     """A reference_path level following ``table``."""
     b = BlockBuilder("reference_path", level, description)
     x, y, theta, lookahead = _pose(b)
-    weight = heading_weight**2
+    weight = b.constant("heading_weight", "m", heading_weight, "distance that weighs as "
+                        "much as a heading difference of 1 rad in the projection") ** 2
+    metre = b.constant("metre", "m", 1.0, "the unit of the table's numbers (x, y, s: m; "
+                                          "curvature: 1/m)")
     best = None
     for k in range(len(table.s) - 1):  # projection on every segment, the cheapest kept
         ax, ay = table.x[k], table.y[k]
         dx, dy = table.x[k + 1] - ax, table.y[k + 1] - ay
         norm2 = dx * dx + dy * dy
-        t = ca.fmin(ca.fmax(((x - ax) * dx + (y - ay) * dy) / norm2, 0.0), 1.0)
-        qx, qy = ax + t * dx, ay + t * dy
+        t = ca.fmin(ca.fmax(((x - ax) * dx + (y - ay) * dy) / (norm2 * metre), 0.0), 1.0)
+        qx, qy = ax + t * dx * metre, ay + t * dy * metre
         seg = np.arctan2(dy, dx)
         cost = (x - qx) ** 2 + (y - qy) ** 2 + weight * (1 - ca.cos(theta - seg))
         side = (dx * (y - ay) - dy * (x - ax)) / np.sqrt(norm2)  # > 0: left of the path
@@ -382,10 +385,10 @@ def _sampled_block(level: str, description: str, table: PathTable,
         # the arc lies kappa/2 t (1 - t) ds^2 to the right of its chord (away from the
         # centre of curvature of a left turn): the error to the curve, not to the chord (to
         # second order; exact for a polyline, kappa = 0)
-        bulge = 0.25 * (table.kappa[k] + table.kappa[k + 1]) * t * (1 - t) * ds**2
-        values = [cost, table.s[k] + t * ds,
+        bulge = 0.25 * (table.kappa[k] + table.kappa[k + 1]) * t * (1 - t) * ds**2 * metre
+        values = [cost, (table.s[k] + t * ds) * metre,
                   -(side + bulge), table.theta[k] + blend * (table.theta[k + 1] - table.theta[k]),
-                  table.kappa[k] + t * (table.kappa[k + 1] - table.kappa[k])]
+                  (table.kappa[k] + t * (table.kappa[k + 1] - table.kappa[k])) / metre]
         best = values if best is None else [ca.if_else(cost < best[0], v, w)
                                             for v, w in zip(values, best)]
     _, s_proj, error, path_theta, kappa = best
@@ -394,7 +397,7 @@ def _sampled_block(level: str, description: str, table: PathTable,
         s_target = s_target - table.length * ca.floor(s_target / table.length)
     target = (_ramp_sum(s_target, table.s, table.x), _ramp_sum(s_target, table.s, table.y))
     heading = _step_sum if table.corners else _ramp_sum
-    target_theta = nearest_branch(heading(s_target, table.s, table.theta), theta)
+    target_theta = nearest_branch(heading(s_target / metre, table.s, table.theta), theta)
     return _finish(b, target, target_theta, error, nearest_branch(path_theta, theta), kappa)
 
 

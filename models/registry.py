@@ -27,6 +27,7 @@ import sys
 import traceback
 from typing import Callable, Iterator
 
+from models import unit_check
 from models.block import Block
 from models.errors import InputError
 
@@ -300,11 +301,14 @@ def create(block: str, level: str | None = None, **options) -> Block:
             f"block '{block}' has no level '{level}'; its levels are: {', '.join(known)}")
     factory = _FACTORIES[block][level]
     where = _ORIGIN[(block, level)]
+    checked_once = unit_check.once((factory, repr(sorted(options.items()))))
     if where == BUILT_IN:
-        blk = factory(**options)
+        with checked_once:
+            blk = factory(**options)
     else:
         try:
-            blk = factory(**options)
+            with checked_once:
+                blk = factory(**options)
         except (InputError, TypeError):
             raise
         except Exception as exc:  # noqa: BLE001 - a user's factory

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from models.block import saturation
+from models.block import BlockBuilder, saturation
 
 
 def sliding_surface(slope: ca.SX, error: ca.SX, error_rate: ca.SX) -> ca.SX:
@@ -29,9 +29,18 @@ def switched_term(eta: ca.SX, surface: ca.SX, error: ca.SX, boundary_layer: ca.S
 
 
 def decoupled_and_hyper_surfaces(slope1: ca.SX, error1: ca.SX, rate1: ca.SX, slope2: ca.SX,
-                                 error2: ca.SX, rate2: ca.SX) -> dict[str, ca.SX]:
+                                 error2: ca.SX, rate2: ca.SX,
+                                 weight2: ca.SX | float = 1.0) -> dict[str, ca.SX]:
     """s1, s2 of two decoupled surfaces ((5.5)-(5.6), (6.3)-(6.4)) and the hyper surface
-    s = s1 + s2 ((5.28), (6.25)) of a SIMO controller."""
+    s = s1 + weight2 s2 ((5.28), (6.25)) of a SIMO controller: the thesis adds a surface in
+    m/s and one in rad/s, ``weight2`` = 1 m/rad (:func:`surface_weight`) says so."""
     s1 = sliding_surface(slope1, error1, rate1)
     s2 = sliding_surface(slope2, error2, rate2)
-    return {"s1": s1, "s2": s2, "s": s1 + s2}
+    return {"s1": s1, "s2": s2, "s": s1 + weight2 * s2}
+
+
+def surface_weight(b: BlockBuilder) -> ca.SX:
+    """The weight 1 m/rad of an angle surface (rad/s) in a hyper surface s = s1 + s2 of a
+    position surface (m/s): the thesis's sum, in the position surface's unit."""
+    return b.constant("w_s", "m/rad", 1.0, "weight of the angle surface in the hyper "
+                                           "surface s = s1 + w_s s2 (the thesis: 1 m/rad)")

@@ -27,7 +27,8 @@ from __future__ import annotations
 import casadi as ca
 
 from models.block import Block, BlockBuilder
-from models.controllers.laws import decoupled_and_hyper_surfaces, switched_term
+from models.controllers.laws import (decoupled_and_hyper_surfaces, surface_weight,
+                                     switched_term)
 from models.registry import register
 
 
@@ -42,8 +43,9 @@ def _ports(b: BlockBuilder) -> dict[str, ca.SX]:
          "lambda1": b.parameter("lambda1", "1/s", 2.0, "lateral surface slope (6.3)", min=0.0),
          "lambda2": b.parameter("lambda2", "1/s", 20.0, "heading surface slope (6.4)",
                                 min=0.0)}
+    s["w_s"] = surface_weight(b)
     s |= decoupled_and_hyper_surfaces(s["lambda1"], s["e_p"], s["e_p_dot"],
-                                      s["lambda2"], s["e_theta"], s["e_theta_dot"])
+                                      s["lambda2"], s["e_theta"], s["e_theta_dot"], s["w_s"])
     return s
 
 
@@ -54,20 +56,25 @@ def _outputs(b: BlockBuilder, s: dict[str, ca.SX], feedback: ca.SX) -> Block:
     b.output("speed_cmd", "m/s", s["V"], "translational speed command V")
     b.output("s1", "m/s", s["s1"], "lateral sliding surface lambda1 e_p + e_p_dot (6.3)")
     b.output("s2", "rad/s", s["s2"], "heading sliding surface lambda2 e_theta + e_theta_dot (6.4)")
-    b.output("s", "1/s", s["s"], "hyper sliding surface s1 + s2 (6.25)")
+    b.output("s", "m/s", s["s"], "hyper sliding surface s1 + s2 (6.25), s2 weighted by "
+                                 "1 m/rad")
     return b.build()
 
 
-def _switched(b: BlockBuilder, s: dict[str, ca.SX], surface1: ca.SX,
-              surface2: ca.SX) -> ca.SX:
-    """k1 e_p + k2 e_theta with k_i = +-eta_i switched by surface_i e_i, boundary layer phi."""
+def _switched(b: BlockBuilder, s: dict[str, ca.SX], hyper: bool) -> ca.SX:
+    """k1 e_p + k2 e_theta with k_i = +-eta_i switched by s_i e_i (by s e_i on the hyper
+    surface), boundary layer phi (phi / w_s on the heading surface, in rad/s)."""
     eta1 = b.parameter("eta1", "rad/(m.s)", 5.0, "lateral switching gain |k1| (6.7), << B/r",
                        min=0.0)
     eta2 = b.parameter("eta2", "1/s", 5.0, "heading switching gain |k2| (6.8), << B/r", min=0.0)
-    phi = b.parameter("phi", "1/s", 0.1,
-                      "boundary layer half-width (6.20) of every surface, 0 = relay", min=0.0)
-    return (switched_term(eta1, surface1, s["e_p"], phi)
-            + switched_term(eta2, surface2, s["e_theta"], phi))
+    phi = b.parameter("phi", "m/s", 0.1,
+                      "boundary layer half-width (6.20) of every surface (of the heading "
+                      "surface: phi / (1 m/rad)), 0 = relay", min=0.0)
+    if hyper:
+        return (switched_term(eta1, s["s"], s["e_p"], phi)
+                + switched_term(eta2, s["s"], s["e_theta"], phi))
+    return (switched_term(eta1, s["s1"], s["e_p"], phi)
+            + switched_term(eta2, s["s2"], s["e_theta"], phi / s["w_s"]))
 
 
 @register("path_controller", "p")
@@ -86,7 +93,7 @@ def smc_decoupled() -> Block:
     b = BlockBuilder("path_controller", "smc_decoupled",
                      "SMC path control with decoupled surfaces (6.3)-(6.8), boundary layer (6.20)")
     s = _ports(b)
-    return _outputs(b, s, _switched(b, s, s["s1"], s["s2"]))
+    return _outputs(b, s, _switched(b, s, hyper=False))
 
 
 @register("path_controller", "smc_hyper")
@@ -96,4 +103,4 @@ def smc_hyper() -> Block:
                      "SMC path control with the hyper surface (6.25)-(6.28), boundary layer "
                      "(6.20)")
     s = _ports(b)
-    return _outputs(b, s, _switched(b, s, s["s"], s["s"]))
+    return _outputs(b, s, _switched(b, s, hyper=True))

@@ -29,7 +29,8 @@ from __future__ import annotations
 import casadi as ca
 
 from models.block import Block, BlockBuilder, saturation
-from models.controllers.laws import decoupled_and_hyper_surfaces, switched_term
+from models.controllers.laws import (decoupled_and_hyper_surfaces, surface_weight,
+                                     switched_term)
 from models.registry import register
 
 
@@ -42,8 +43,9 @@ def _ports(b: BlockBuilder, lambda1: float, lambda2: float) -> dict[str, ca.SX]:
          "lambda1": b.parameter("lambda1", "1/s", lambda1, "cart surface slope (5.5)", min=0.0),
          "lambda2": b.parameter("lambda2", "1/s", lambda2, "pendulum surface slope (5.6)",
                                 min=0.0)}
+    s["w_s"] = surface_weight(b)
     s |= decoupled_and_hyper_surfaces(s["lambda1"], s["x"], s["x_dot"],
-                                      s["lambda2"], s["theta"], s["theta_dot"])
+                                      s["lambda2"], s["theta"], s["theta_dot"], s["w_s"])
     return s
 
 
@@ -51,7 +53,8 @@ def _outputs(b: BlockBuilder, s: dict[str, ca.SX], force: ca.SX) -> Block:
     b.output("force", "N", force, "force u on the cart")
     b.output("s1", "m/s", s["s1"], "cart sliding surface lambda1 x + x_dot (5.5)")
     b.output("s2", "rad/s", s["s2"], "pendulum sliding surface lambda2 theta + theta_dot (5.6)")
-    b.output("s", "1/s", s["s"], "hyper sliding surface s1 + s2 (5.28)-(5.29)")
+    b.output("s", "m/s", s["s"], "hyper sliding surface s1 + s2 (5.28)-(5.29), s2 weighted "
+                                 "by 1 m/rad")
     return b.build()
 
 
@@ -60,8 +63,9 @@ def _builder(level: str, description: str) -> BlockBuilder:
 
 
 def _boundary_layer(b: BlockBuilder) -> ca.SX:
-    return b.parameter("phi", "1/s", 0.0,
-                       "boundary layer half-width (6.20) of every surface, 0 = relay", min=0.0)
+    return b.parameter("phi", "m/s", 0.0,
+                       "boundary layer half-width (6.20) of every surface (of the pendulum "
+                       "surface: phi / (1 m/rad)), 0 = relay", min=0.0)
 
 
 def _switched_gains(b: BlockBuilder, s: dict[str, ca.SX], eta1: float, eta2: float,
@@ -71,7 +75,7 @@ def _switched_gains(b: BlockBuilder, s: dict[str, ca.SX], eta1: float, eta2: flo
     e2 = b.parameter("eta2", "N/rad", eta2, "pendulum switching gain magnitude |k2| (5.9)",
                      min=0.0)
     return (switched_term(e1, s["s1"], s["x"], phi)
-            + switched_term(e2, s["s2"], s["theta"], phi))
+            + switched_term(e2, s["s2"], s["theta"], phi / s["w_s"]))
 
 
 @register("pendulum_controller", "p")
