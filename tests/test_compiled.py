@@ -88,7 +88,7 @@ def test_non_finite_values_stop_the_run_and_keep_the_steps_before():
     from models.block import BlockBuilder
     b = BlockBuilder("blowup", "riccati", "dx/dt = x^2, x(0) = 1: infinite at t = 1 s")
     x = b.state("x", "1", 1.0, "state")
-    b.der(x, x * x)
+    b.der(x, x * x / b.constant("second", "s", 1.0, "the unit of time"))
     b.output("y", "1", x, "the state")
     system = System("blow_up")
     system.add_block("plant", b.build(), step=1e-3)

@@ -49,7 +49,7 @@ def lag_block() -> Block:
 def dead_end_block() -> Block:
     """dx/dt = 1, x(0) = 0, output sqrt(0.5 - x): not a number after t = 0.5 s."""
     b = BlockBuilder("dead_end", "clock", "x = t, y = sqrt(0.5 - x)")
-    x = b.state("x", "s", 0.0, "clock")
+    x = b.state("x", "1", 0.0, "clock (counts seconds)")
     b.der(x, 1.0)
     b.output("y", "1", (0.5 - x) ** 0.5, "real until 0.5 s")
     return b.build()

@@ -89,7 +89,7 @@ def gain_block(with_state: bool) -> Block:
     y = b.parameter("a", "1", 0.5, "gain") * u + b.parameter("r", "1", 0.0, "offset")
     if with_state:
         x = b.state("x", "1", 0.0, "lag state")
-        b.der(x, u - x)
+        b.der(x, (u - x) / b.constant("tau", "s", 1.0, "time constant of the lag"))
         y = y + x
     b.output("y", "1", y, "output")
     return b.build()

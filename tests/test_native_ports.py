@@ -47,7 +47,7 @@ def fmus(tmp_path_factory):
 def clock_block() -> Block:
     """y = t (s)."""
     b = BlockBuilder("clock", "time", "y = t")
-    b.output("y", "1", b.t, "time in s")
+    b.output("y", "1", b.t / b.constant("second", "s", 1.0, "the unit of time"), "time in s")
     return b.build()
 
 
@@ -62,7 +62,8 @@ def sum_block() -> Block:
     """y = a + b (no state): a symbolic reader of FMU outputs (a count and a height)."""
     b = BlockBuilder("sum", "static", "y = a + b")
     a, c = b.input("a", "1", 0.0, "a count"), b.input("b", "m", 0.0, "a height")
-    b.output("y", "m", a + c, "their sum (a test signal)")
+    metre = b.constant("metre", "m", 1.0, "a count as a height")
+    b.output("y", "m", a * metre + c, "their sum (a test signal)")
     return b.build()
 
 

@@ -85,7 +85,7 @@ def linear_block(name: str, pole: float, x0: float, feedthrough: float = 0.0):
     b = BlockBuilder(name, "linear", "first-order linear block")
     x = b.state("x", "1", x0, "state")
     u = b.input("u", "1", 0.0, "input")
-    b.der(x, -pole * x + u)
+    b.der(x, (-pole * x + u) / b.constant("second", "s", 1.0, "the unit of 1/pole"))
     b.output("y", "1", x + feedthrough * u, "output")
     return b.build()
 

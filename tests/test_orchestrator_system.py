@@ -69,7 +69,8 @@ def test_connectors_connect_pairwise_and_check_causality():
         s.connect("m1.flange", "m2.pin")
     load = BlockBuilder("load", "viscous", "tau = c w")
     w = load.input("flange.w", "rad/s", 0.0, "speed")
-    load.output("flange.tau", "N.m", 0.01 * w, "torque")
+    c = load.constant("c", "N.m.s/rad", 0.01, "viscous coefficient")
+    load.output("flange.tau", "N.m", c * w, "torque")
     load.connector("flange", "rotational", w="flange.w", tau="flange.tau")
     s.add_block("load", load.build(), step=1e-3)
     made = s.connect("m1.flange", "load.flange")
@@ -97,7 +98,7 @@ def test_sample_period_must_be_a_communication_point():
     b.sampled(ts)
     b.update(z, z + 1)
     x = b.state("x", "1", 0.0, "state")
-    b.der(x, z)
+    b.der(x, z / b.constant("second", "s", 1.0, "the unit of time"))
     b.output("y", "1", z, "count")
     s = System()
     s.add_block("c", b.build(), step=0.004)
@@ -108,7 +109,8 @@ def test_sample_period_must_be_a_communication_point():
 def exploding():
     """y = log(1 - t): -inf at t = 1 s, so the run fails there."""
     b = BlockBuilder("boom", "log", "y = log(1 - t)")
-    b.output("y", "1", ca.log(1.0 - b.t), "log(1 - t)")
+    b.output("y", "1", ca.log(1.0 - b.t / b.constant("second", "s", 1.0, "unit of time")),
+             "log(1 - t)")
     return b.build()
 
 

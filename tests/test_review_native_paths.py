@@ -138,7 +138,8 @@ def test_an_int32_loop_next_to_an_me_fmu_that_ends_its_run(built):
 def test_a_non_finite_output_mid_run_fails_the_same_on_both_paths(built):
     b = BlockBuilder("blow", "up", "x' = 50 x^2 from 1: infinite at t = 0.02 s")
     x = b.state("x", "1", 1.0, "x")
-    b.der(x, 50.0 * x * x + b.input("u", "1", 0.0, "u"))
+    b.der(x, (50.0 * x * x + b.input("u", "1", 0.0, "u"))
+          / b.constant("second", "s", 1.0, "the unit of time"))
     b.output("y", "1", x, "x")
     s = System("blow_up")
     s.add_block("b", b.build(), step=1e-3)

@@ -85,7 +85,7 @@ def lagged_gain() -> Block:
     u = b.input("u", "1", 0.0, "input")
     b.input("w", "1", 0.0, "an input the output does not depend on")
     x = b.state("x", "1", 0.0, "lag state")
-    b.der(x, u - x)
+    b.der(x, (u - x) / b.constant("tau", "s", 1.0, "time constant of the lag"))
     b.output("y", "1", b.parameter("a", "1", 0.5, "gain") * u
              + b.parameter("r", "1", 0.0, "offset") + x, "output")
     return b.build()

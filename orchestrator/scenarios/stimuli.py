@@ -97,5 +97,9 @@ def stimulus_block(name: str, stim: Stimulus, folder: pathlib.Path | None = None
     if stim.file is not None:
         stim = table_of_file(name, stim, folder or pathlib.Path.cwd())
     b = BlockBuilder("stimulus", stim.type, f"stimulus '{name}': {stim.type} signal")
-    b.output("y", stim.unit, stimulus_expression(stim, b.t), f"{stim.type} signal")
+    # the numbers of a stimulus are in s (times) and U (values): their units for the check
+    second = b.constant("second", "s", 1.0, "the unit of the stimulus's times")
+    in_unit = b.constant("U", stim.unit, 1.0, "the unit of the stimulus's values")
+    b.output("y", stim.unit, in_unit * stimulus_expression(stim, b.t / second),
+             f"{stim.type} signal")
     return b.build()
