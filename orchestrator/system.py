@@ -23,6 +23,8 @@ least one (one imposes the flow, the other the effort).
 """
 from __future__ import annotations
 
+import math
+
 from typing import Any, Mapping
 
 from models import units
@@ -125,6 +127,7 @@ class System:
                     f"not convertible to '{port_b.unit}'")
             factor, off = units.conversion(port_a.unit, port_b.unit)
             checked = True
+            _check_cycles(f"{sa.name}.{pa} -> {sb.name}.{pb}", port_a.unit, port_b.unit, scale)
         return Connection(sa.name, pa, sb.name, pb, timing["delay"], timing["hold"],
                           float(scale), float(offset), timing["initial"], factor, off, checked,
                           port_a.unit, port_b.unit)
@@ -196,3 +199,16 @@ class System:
         if not isinstance(spec, BlockSpec):
             raise InputError(f"component '{component}' is not a symbolic block")
         return dict(zip(spec.block.names("parameters"), spec.block.parameter_vector()))
+
+
+def _check_cycles(label: str, source: str, target: str, scale: float) -> None:
+    """InputError when a port in Hz meets one in rad/s (or 1/s) without the 2 pi between
+    them in ``scale``: pint converts 1 Hz to 1 rad/s (:func:`models.units.cycle_mismatch`)."""
+    problem = units.cycle_mismatch(source, target)
+    if problem is None:
+        return
+    needed = (2 * math.pi) ** (units.cycles(source) - units.cycles(target))
+    if not math.isclose(scale, needed, rel_tol=1e-9):
+        raise InputError(f"connection {label}: {problem}; give the connection 'scale: "
+                         f"{needed!r}' to convert (value_to = scale * value_from), or connect "
+                         f"ports of one kind")

@@ -115,3 +115,45 @@ def test_yaml_frequency_written_with_its_2_pi_builds_with_the_hand_value(tmp_pat
     assert blk.parameter_values()["f_n"] == pytest.approx(math.sqrt(40.0) / (2 * math.pi))
     wave = blk.functions["output"](0.1, [0.1], [], [2.0], blk.parameter_vector())
     assert float(wave) == pytest.approx(np.sin(2 * np.pi * 2.0 * 0.1))
+
+
+ROTOR = '''
+blocks:
+  rotor:
+    inputs:
+      w: {unit: rad/s}
+    states:
+      phi: {unit: rad, start: 0}
+    outputs:
+      angle: {unit: rad}
+    equations:
+      der(phi): w
+      angle: phi
+'''
+
+
+def spun(tmp_path: pathlib.Path, cli, connection: dict) -> tuple[int, str]:
+    """A rotor driven by a constant 1 Hz through ``connection``: (exit code, stderr)."""
+    import yaml
+    (tmp_path / "rotor.yaml").write_text(ROTOR)
+    (tmp_path / "spin.yaml").write_text(yaml.safe_dump({
+        "name": "spin", "libraries": ["rotor.yaml"],
+        "components": {"rotor": {"block": "rotor"}},
+        "stimuli": {"turns": {"type": "constant", "value": 1.0, "unit": "Hz"}},
+        "connections": [{"from": "turns.y", "to": "rotor.w"} | connection],
+        "experiment": {"stop": 1.0, "step": 0.01, "mode": "compiled"},
+        "record": ["rotor.angle"]}))
+    code, _, err = cli("run", "spin.yaml", "-o", "out", "--quiet", cwd=tmp_path)
+    return code, err
+
+
+def test_a_connection_from_hz_to_rad_s_needs_its_2_pi(tmp_path, cli):
+    code, err = spun(tmp_path, cli, {})
+    assert code == 2, err
+    assert "turns.y -> rotor.w" in err and "differ in cycles" in err and "scale" in err, err
+    code, err = spun(tmp_path, cli, {"scale": 2 * math.pi})
+    assert code == 0, err
+    table = np.loadtxt(tmp_path / "out" / "results" / "spin" / "results.csv", delimiter=",",
+                       skiprows=1)
+    assert table[-1, 0] == pytest.approx(1.0)
+    assert table[-1, 1] == pytest.approx(2 * math.pi, rel=1e-9)  # one turn in 1 s
