@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import json
 import pathlib
-import textwrap
+import subprocess
 
 import numpy as np
 import pytest
 import yaml
 
 from test_calibration import B_TRUE, J_TRUE, motor_data, motor_scenario, smcosim, within
+from test_review_session3 import table_scenario
 
 FIT = ("--param", "components.motor.parameters.J=1e-5:1e-3",
        "--param", "components.motor.parameters.b=1e-3:0.05", "--signals", "motor.flange.w")
@@ -129,38 +130,25 @@ def test_a_table_stimulus_file_in_metres_for_a_voltage_exits_2(tmp_path):
     assert "Traceback" not in done.stderr
 
 
-def path_scenario(folder: pathlib.Path, points: str) -> None:
-    """A table path through ``points`` (CSV text) seen from the pose (1, 1, 0)."""
-    (folder / "points.csv").write_text(points)
-    (folder / "path.yaml").write_text(textwrap.dedent("""\
-        name: path_units
-        experiment: {stop: 0.02, step: 0.01}
-        components:
-          path: {block: reference_path, level: table, options: {file: points.csv}}
-        stimuli:
-          px: {type: constant, value: 1.0, unit: m}
-          py: {type: constant, value: 1.0, unit: m}
-          th: {type: constant, value: 0.0, unit: rad}
-        connections:
-          - {from: px.y, to: path.pose.x}
-          - {from: py.y, to: path.pose.y}
-          - {from: th.y, to: path.pose.theta}
-        record: [path.error]
-        """))
+def path_run(tmp_path: pathlib.Path, points: str) -> subprocess.CompletedProcess:
+    """``smcosim run`` of a table path through ``points`` (CSV text) seen from the pose
+    (1, 1, 0) (tests/test_review_session3.py's scenario a/base.yaml)."""
+    table_scenario(tmp_path)
+    (tmp_path / "a" / "points.csv").write_text(points)
+    return smcosim("run", "a/base.yaml", "-o", "out", "--quiet", cwd=tmp_path)
 
 
 def test_a_path_table_in_mm_is_the_same_path_in_m(tmp_path):
     # the segment y = 0 from x = 0 to 10 m, written in mm: the pose (1, 1) is 1 m from it
-    path_scenario(tmp_path, "x [mm],y [mm]\n0,0\n10000,0\n")
-    done = smcosim("run", "path.yaml", "-o", "out", "--quiet", cwd=tmp_path)
+    done = path_run(tmp_path, "x [mm],y [mm]\n0,0\n10000,0\n")
     assert done.returncode == 0, done.stderr
-    table = np.loadtxt(tmp_path / "out" / "results" / "path_units" / "results.csv",
-                       delimiter=",", skiprows=1)
-    np.testing.assert_allclose(np.abs(table[:, 1]), 1.0, rtol=0, atol=1e-9)
+    path = tmp_path / "out" / "results" / "table_base" / "results.csv"
+    header = path.read_text().splitlines()[0].split(",")
+    error = np.loadtxt(path, delimiter=",", skiprows=1)[:, header.index("path.error [m]")]
+    np.testing.assert_allclose(np.abs(error), 1.0, rtol=0, atol=1e-9)
 
 
 def test_a_path_table_in_seconds_exits_2_naming_the_column(tmp_path):
-    path_scenario(tmp_path, "x [m],y [s]\n0,0\n10,0\n")
-    done = smcosim("run", "path.yaml", "-o", "out", cwd=tmp_path)
+    done = path_run(tmp_path, "x [m],y [s]\n0,0\n10,0\n")
     assert done.returncode == 2, done.stderr
     assert "column 'y [s]'" in done.stderr and "points.csv" in done.stderr, done.stderr
