@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import math
 from typing import Callable, Hashable, Iterator, Mapping
 
@@ -113,27 +114,31 @@ class Units:
     def value(self, expr: ca.SX) -> Value | None:
         """The unit of the scalar ``expr`` (None: unknown), checking its operations (an
         iterative post-order walk: graphs of 10^4 nodes are usual)."""
-        stack = [(expr, False)]
+        seen, children = self._seen, {}
+        stack = [(expr, expr.element_hash())]
         while stack:
-            node, ready = stack.pop()
-            key = node.element_hash()
-            if key in self._seen:
+            node, key = stack[-1]
+            if key in seen:
+                stack.pop()
                 continue
-            deps = [node.dep(i) for i in range(node.n_dep())] if not (
-                node.is_symbolic() or node.is_constant()) else []
-            if not ready and any(d.element_hash() not in self._seen for d in deps):
-                stack.append((node, True))
-                stack.extend((d, False) for d in deps)
+            if key not in children:
+                deps = [] if node.is_symbolic() or node.is_constant() else \
+                    [node.dep(i) for i in range(node.n_dep())]
+                children[key] = [(d, d.element_hash()) for d in deps]
+            pending = [d for d in children[key] if d[1] not in seen]
+            if pending:
+                stack.extend(pending)
                 continue
-            self._seen[key] = self._node(node, [self._seen[d.element_hash()] for d in deps])
-        return self._seen[expr.element_hash()]
+            stack.pop()
+            seen[key] = self._node(node, [seen[k] for _, k in children[key]])
+        return seen[expr.element_hash()]
 
     def _node(self, node: ca.SX, args: list[Value | None]) -> Value | None:
         if node.is_symbolic():
             unit = self.symbols.get(node.element_hash())
             return None if unit is None else Value(node, unit, node.name())
         if node.is_constant():
-            return Value(node, None, _text(node), _pi_power(float(ca.DM(node))))
+            return Value(node, None, _text(node), _pi_power(float(node)))
         if any(a is None for a in args):
             return None  # an operand of unknown unit: skipped
         op = node.op()
@@ -160,13 +165,18 @@ class Units:
         return Value(node, unit, _text(node), rules.result_pi_power(rule, args))
 
 
+@functools.lru_cache(maxsize=4096)
+def _combined(left: pint.Unit | None, right: pint.Unit | None, times: bool) -> pint.Unit | None:
+    """The unit of left * right (or left / right); None for two bare numbers."""
+    if left is None and right is None:
+        return None
+    lu = DIMENSIONLESS if left is None else left
+    ru = DIMENSIONLESS if right is None else right
+    return lu * ru if times else lu / ru
+
+
 def _product(node: ca.SX, left: Value, right: Value, times: bool) -> Value:
-    if left.unit is None and right.unit is None:
-        unit = None
-    else:
-        lu = DIMENSIONLESS if left.unit is None else left.unit
-        ru = DIMENSIONLESS if right.unit is None else right.unit
-        unit = lu * ru if times else lu / ru
+    unit = _combined(left.unit, right.unit, times)
     pi_power = left.pi_power + (right.pi_power if times else -right.pi_power)
     return Value(node, unit, _text(node), pi_power)
 

@@ -15,6 +15,7 @@ or ``sin(f*t)`` are unit mismatches, 2 pi apart.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -65,6 +66,7 @@ def label(unit: pint.Unit | None) -> str:
     return text if text else "1 (dimensionless)"
 
 
+@functools.lru_cache(maxsize=4096)
 def _factor(a: pint.Unit, b: pint.Unit) -> float | None:
     """value_in_b = factor * value_in_a, or None when the dimensions differ."""
     try:

@@ -81,10 +81,11 @@ def base_exponents(unit: str) -> tuple[dict[str, int], float]:
     return {k: v for k, v in exps.items() if v}, float(q.magnitude)
 
 
+@functools.lru_cache(maxsize=4096)
 def cycles(unit: str | pint.Unit) -> float:
     """The power of Hz (cycles per second: hertz, kHz, ...) in a unit as written: 1 for "Hz",
-    -1 for "s/cycle"... pint reads 1 Hz as 1/s, the same as 1 rad/s; a user means one cycle,
-    2 pi rad, per second. Counting the Hz of each side tells the two apart."""
+    -1 for "1/Hz", 0 for "rad/s". pint reads 1 Hz as 1/s, the same as 1 rad/s; a user means
+    one cycle, 2 pi rad, per second. Counting the Hz of each side tells the two apart."""
     u = parse(unit) if isinstance(unit, str) else unit
     return float(sum(power for name, power in u._units.items() if name.endswith("hertz")))
 
