@@ -7,7 +7,8 @@ is converted from the unit in its header to the unit of the port or quantity it 
 pint cannot read, or of another dimension, is refused naming the column. A column without a
 unit (``x`` or ``x []``) is taken in the port's unit, said once per file in a console note.
 A header in Hz for a port in rad/s (or the reverse) is refused: pint takes 1 Hz as 1 rad/s,
-a user means 2 pi rad/s (:func:`models.units.cycle_mismatch`).
+a user means 2 pi rad/s (:func:`models.units.cycle_mismatch`); so is a number for an angle in
+deg (pint would read the number as radians, :func:`models.units.angle_mismatch`).
 """
 from __future__ import annotations
 
@@ -104,9 +105,9 @@ class CsvTable:
             raise InputError(f"{where}: unit '{given}' is not compatible with '{port_unit}', "
                              f"the unit of the port it feeds; expected a unit convertible to "
                              f"{port_unit}")
-        cycles = units.cycle_mismatch(given, port_unit)
-        if cycles is not None:
-            raise InputError(f"{where}: {cycles}; convert the column to {port_unit}")
+        unlike = units.cycle_mismatch(given, port_unit) or units.angle_mismatch(given, port_unit)
+        if unlike is not None:
+            raise InputError(f"{where}: {unlike}; convert the column to {port_unit}")
         return units.conversion(given, port_unit)
 
 

@@ -9,6 +9,7 @@ Radians are treated as dimensionless (as pint and SI do), so "rad/s" and "1/s" a
 from __future__ import annotations
 
 import functools
+import math
 import re
 
 import pint
@@ -98,6 +99,35 @@ def cycle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
     ub = parse(b) if isinstance(b, str) else b
     if ua.dimensionality != ub.dimensionality or cycles(ua) == cycles(ub):
         return None
-    return (f"'{ua:~}' and '{ub:~}' differ in cycles: pint takes 1 Hz as 1 rad/s (and 1/s), "
+    return (f"'{_shown(ua)}' and '{_shown(ub)}' differ in cycles: pint takes 1 Hz as 1 rad/s "
+            f"(and 1/s), "
             f"but one cycle per second is 2 pi rad/s - a frequency in Hz is "
             f"(angular frequency)/(2*pi)")
+
+
+def angles(unit: str | pint.Unit) -> float:
+    """The power of an angle (rad, deg, rev, the rev of rpm, ...) in a unit."""
+    u = parse(unit) if isinstance(unit, str) else unit
+    root = (1.0 * u).to_root_units()  # the registry that made ``u``
+    return float(dict(root.unit_items()).get("radian", 0.0))
+
+
+def angle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
+    """Why converting ``a`` to ``b`` scales a plain number as if it were in radians: an angle
+    that is not in rad (deg, rev) meets a number (pint: 1 -> 57.3 deg). rad and 1 are one
+    (SI), so None for them, and when the units are not compatible at all."""
+    ua = parse(a) if isinstance(a, str) else a
+    ub = parse(b) if isinstance(b, str) else b
+    if ua.dimensionality != ub.dimensionality or angles(ua) == angles(ub):
+        return None
+    factor = float((1.0 * ua).to(ub).magnitude)
+    if math.isclose(factor, 1.0, rel_tol=1e-12):
+        return None
+    return (f"'{_shown(ua)}' and '{_shown(ub)}' differ in angles: pint reads the number as "
+            f"radians and "
+            f"converts it by a factor of {factor:g}")
+
+
+def _shown(unit: pint.Unit) -> str:
+    """A unit as messages show it ("1" when dimensionless)."""
+    return f"{unit:~}" or "1"

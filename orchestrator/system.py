@@ -11,7 +11,9 @@ Python API::
     result = sys.run(stop_time=2.0)
 
 Every connection is unit-checked with :mod:`models.units`: incompatible units are an
-:class:`InputError`, compatible ones are converted (e.g. rad/s -> rpm). A port whose component
+:class:`InputError`, compatible ones are converted (e.g. rad/s -> rpm), except where pint's
+factor is not what a user means: Hz to rad/s (pint: 1 Hz = 1 rad/s; the connection's ``scale``
+must hold the 2 pi) and a number to deg (pint reads it as radians). A port whose component
 declares no unit (common in third-party FMUs) is connected unchecked and the run report says so.
 Unconnected inputs keep their start value; an input connected twice is an error.
 
@@ -127,7 +129,8 @@ class System:
                     f"not convertible to '{port_b.unit}'")
             factor, off = units.conversion(port_a.unit, port_b.unit)
             checked = True
-            _check_cycles(f"{sa.name}.{pa} -> {sb.name}.{pb}", port_a.unit, port_b.unit, scale)
+            _check_hidden_factors(f"{sa.name}.{pa} -> {sb.name}.{pb}", port_a.unit,
+                                  port_b.unit, scale)
         return Connection(sa.name, pa, sb.name, pb, timing["delay"], timing["hold"],
                           float(scale), float(offset), timing["initial"], factor, off, checked,
                           port_a.unit, port_b.unit)
@@ -201,14 +204,19 @@ class System:
         return dict(zip(spec.block.names("parameters"), spec.block.parameter_vector()))
 
 
-def _check_cycles(label: str, source: str, target: str, scale: float) -> None:
-    """InputError when a port in Hz meets one in rad/s (or 1/s) without the 2 pi between
-    them in ``scale``: pint converts 1 Hz to 1 rad/s (:func:`models.units.cycle_mismatch`)."""
+def _check_hidden_factors(label: str, source: str, target: str, scale: float) -> None:
+    """InputError where pint's conversion is not what a user means: a port in Hz meets one
+    in rad/s (or 1/s) without the 2 pi between them in ``scale`` (pint converts 1 Hz to
+    1 rad/s), or a number meets an angle in deg or rev (pint reads the number as radians)."""
     problem = units.cycle_mismatch(source, target)
-    if problem is None:
+    if problem is not None:
+        needed = (2 * math.pi) ** (units.cycles(source) - units.cycles(target))
+        if not math.isclose(scale, needed, rel_tol=1e-9):
+            raise InputError(f"connection {label}: {problem}; give the connection 'scale: "
+                             f"{needed!r}' to convert (value_to = scale * value_from), or "
+                             f"connect ports of one kind")
         return
-    needed = (2 * math.pi) ** (units.cycles(source) - units.cycles(target))
-    if not math.isclose(scale, needed, rel_tol=1e-9):
-        raise InputError(f"connection {label}: {problem}; give the connection 'scale: "
-                         f"{needed!r}' to convert (value_to = scale * value_from), or connect "
-                         f"ports of one kind")
+    problem = units.angle_mismatch(source, target)
+    if problem is not None:
+        raise InputError(f"connection {label}: {problem}; declare both ports as angles (rad "
+                         f"is also a plain number)")

@@ -157,3 +157,36 @@ def test_a_connection_from_hz_to_rad_s_needs_its_2_pi(tmp_path, cli):
                        skiprows=1)
     assert table[-1, 0] == pytest.approx(1.0)
     assert table[-1, 1] == pytest.approx(2 * math.pi, rel=1e-9)  # one turn in 1 s
+
+
+DIAL = '''
+blocks:
+  dial:
+    inputs:
+      theta: {unit: deg}
+    outputs:
+      reading: {unit: deg}
+    equations:
+      reading: theta
+'''
+
+
+@pytest.mark.parametrize("unit, expected", [("rad", None), ("1", "differ in angles")])
+def test_a_number_into_an_angle_in_degrees_is_refused_an_angle_converts(
+        tmp_path, cli, unit, expected):
+    import yaml
+    (tmp_path / "dial.yaml").write_text(DIAL)
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({
+        "name": "dial", "libraries": ["dial.yaml"],
+        "components": {"dial": {"block": "dial"}},
+        "stimuli": {"angle": {"type": "constant", "value": math.pi / 2, "unit": unit}},
+        "connections": [{"from": "angle.y", "to": "dial.theta"}],
+        "experiment": {"stop": 0.02, "step": 0.01}, "record": ["dial.reading"]}))
+    code, _, err = cli("run", "s.yaml", "-o", "out", "--quiet", cwd=tmp_path)
+    if expected is not None:  # pint would read pi/2 as radians: 90 "deg" from a number
+        assert code == 2 and expected in err and "angle.y -> dial.theta" in err, err
+        return
+    assert code == 0, err
+    table = np.loadtxt(tmp_path / "out" / "results" / "dial" / "results.csv", delimiter=",",
+                       skiprows=1)
+    np.testing.assert_allclose(table[:, 1], 90.0, rtol=1e-12)  # pi/2 rad = 90 deg
