@@ -8,7 +8,8 @@ declared units of its symbols: ``+``, ``-``, comparisons, ``min``/``max``/``clip
 branches of ``if_else`` need equal units, ``sin``/``exp``/... a dimensionless argument, ``x**n``
 a numeric exponent when ``x`` has a unit. Numeric literals take the unit their context needs in
 sums and comparisons (``k*x + 1`` is ``1 N`` when ``k*x`` is in N) and are dimensionless factors
-in products.
+in products. The rules (and Hz told apart from rad/s) are :mod:`models.unit_rules`, shared with
+the check of Python blocks (:mod:`models.unit_check`).
 
 Errors are :class:`ExpressionError` with the offending text; the YAML loader adds the file,
 line and key.
