@@ -25,6 +25,7 @@ import contextlib
 import json
 import os
 import pathlib
+import sys
 import threading
 import time
 import uuid
@@ -256,14 +257,15 @@ def written(path: str | os.PathLike) -> Iterator[pathlib.Path]:
 
 
 def save_png(fig, path: str | os.PathLike, **options) -> pathlib.Path:
-    """Save the matplotlib figure ``fig`` as PNG through :func:`written` and close it."""
-    import matplotlib.pyplot as plt
-
+    """Save the matplotlib figure ``fig`` as PNG through :func:`written`; a pyplot figure is
+    closed (a figure on its own canvas needs no closing, and pyplot is not imported for it)."""
     try:
         with written(path) as tmp:
             fig.savefig(tmp, format="png", **options)
     finally:
-        plt.close(fig)
+        pyplot = sys.modules.get("matplotlib.pyplot")
+        if pyplot is not None:
+            pyplot.close(fig)
     return pathlib.Path(path)
 
 
