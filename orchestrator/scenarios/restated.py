@@ -26,15 +26,29 @@ from orchestrator.system import System, split_address
 Value = float | str
 
 
+def parameter_values(system: System, comp: str) -> dict[str, float]:
+    """The numeric parameters of a component: a block's (defaults with overrides), an FMU's
+    Real parameters (the scenario's values, else the model description's start values)."""
+    spec = system.component(comp)
+    if isinstance(spec, BlockSpec):
+        return dict(system.parameters_of(comp))
+    elements = getattr(getattr(spec, "file", None), "elements", {})
+    given = getattr(spec, "parameters", {})
+    return {name: float(given.get(name, e.start)) for name, e in elements.items()
+            if e.variable.causality == "parameter" and e.kind == "real" and e.size == 1
+            and (name in given or e.variable.start is not None)}
+
+
 def component_value(ref: Value, system: System) -> float:
-    """``ref`` itself when a number, else the value in ``system`` of the parameter it names."""
+    """``ref`` itself when a number, else the value in ``system`` of the parameter it names
+    (of a block or an FMU)."""
     if not isinstance(ref, str):
         return float(ref)
     comp, name = split_address(ref)
     if comp not in system.components:
         raise InputError(f"'{ref}': no component '{comp}'; expected a number or "
                          f"'component.parameter' of one of {list(system.components)}")
-    values = system.parameters_of(comp)
+    values = parameter_values(system, comp)
     if name not in values:
         raise InputError(f"'{ref}': {comp} has no parameter '{name}'; its parameters are "
                          f"{sorted(values)}")
