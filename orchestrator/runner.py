@@ -243,8 +243,8 @@ def _save(result: Any, folder: pathlib.Path, metadata: dict) -> Result:
     """Write a result computed in memory into the files of :mod:`orchestrator.output.recording`."""
     recorder = Recorder(result.names, [result.units.get(n) for n in result.names], folder,
                         dict(result.metadata) | metadata)
-    for k, t in enumerate(result.time):
-        recorder.write(float(t), [result.signals[n][k] for n in result.names])
+    recorder.write_rows(np.column_stack([result.time]
+                                        + [result.signals[n] for n in result.names]))
     return recorder.close(result.complete)
 
 

@@ -47,6 +47,7 @@ _INCLUDES = "#include <stdint.h>\n#include <string.h>\n"
 _SOURCE = r"""
 typedef unsigned __int128 u128;
 #define BITS %(bits)d
+static const char PAIRS[201] = "%(pairs)s";
 
 static inline uint32_t pow5bits(int32_t e) { return (uint32_t)(((uint32_t)e * 1217359u) >> 19) + 1; }
 static inline uint32_t log10_pow2(int32_t e) { return ((uint32_t)e * 78913u) >> 18; }
@@ -164,9 +165,12 @@ static char* repr(double v, char* p) {
     int32_t exp10;
     shortest(m, e, &digits, &exp10);
     char text[20];
-    int n = 0;
-    for (uint64_t d = digits; d; d /= 10) text[19 - n++] = (char)('0' + d %% 10);
-    const char* s = text + 20 - n;
+    char* s = text + 20;
+    uint64_t d = digits;
+    for (; d >= 100; d /= 100) { s -= 2; memcpy(s, PAIRS + 2 * (d %% 100), 2); }
+    if (d >= 10) { s -= 2; memcpy(s, PAIRS + 2 * d, 2); }
+    else *--s = (char)('0' + d);
+    const int n = (int)(text + 20 - s);
     const int decpt = n + exp10;  /* value = 0.s x 10^decpt */
     if (decpt > -4 && decpt <= 16) {
         if (decpt <= 0) {
@@ -215,7 +219,7 @@ _LIBRARY: ctypes.CDLL | None | bool = None
 
 def source() -> str:
     """The C source of the formatter (tables included)."""
-    return _INCLUDES + _tables() + _SOURCE % {"bits": _BITS}
+    return _INCLUDES + _tables() + _SOURCE % {"bits": _BITS, "pairs": "".join(f"{k:02d}" for k in range(100))}
 
 
 def _library() -> ctypes.CDLL | None:

@@ -31,6 +31,7 @@ import numpy as np
 
 from models import strict_json
 from models.errors import InputError
+from orchestrator.output.csv_rows import csv_rows
 from orchestrator.output.result import Result
 
 #: MATLAB's namelengthmax
@@ -74,16 +75,16 @@ def split_label(label: str) -> tuple[str, str | None]:
 
 # ----------------------------------------------------------------------------- CSV
 def write_csv(result: Result, path: str | os.PathLike) -> pathlib.Path:
-    """CSV with a ``name [unit]`` header row, time first; values with full precision."""
+    """CSV with a ``name [unit]`` header row, time first; every value as ``repr(float)``
+    (:func:`orchestrator.output.csv_rows.csv_rows`)."""
     names = result.names
     header = [column_label("time", "s")] + [column_label(n, result.units.get(n)) for n in names]
     data = np.column_stack([result.time] + [result.signals[n] for n in names])
 
     def write(tmp: pathlib.Path) -> None:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(",".join(_csv_field(h) for h in header) + "\n")
-            for row in data:
-                fh.write(",".join(repr(float(v)) for v in row) + "\n")
+        with open(tmp, "wb") as fh:
+            fh.write((",".join(_csv_field(h) for h in header) + "\n").encode("utf-8"))
+            fh.write(csv_rows(data))
     return _atomic(path, write)
 
 

@@ -154,8 +154,9 @@ def _check_ends(system: System, ends: list[str]) -> None:
             spec.port(name)  # raises, listing the ports
 
 
-#: most values (rows x columns) a run may record: they are kept in memory (about 40 bytes each)
-MAX_RECORDED_VALUES = 50_000_000
+#: most values (rows x columns) a run may record: they are kept in memory as float64 blocks
+#: (8 bytes each, twice that while the result is assembled at the end: 1.6 GB at the limit)
+MAX_RECORDED_VALUES = 100_000_000
 
 
 def check_mode(scenario: Scenario, system: System, sources: SourceMap) -> None:

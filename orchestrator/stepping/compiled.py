@@ -291,13 +291,15 @@ class CompiledSystem:
         while done < total:
             check_stop()
             count, acc, block = runner.advance(acc, done, total - done)
-            keep = list(range(-done % every, count, every))
+            keep = np.arange(-done % every, count, every)
             bad = ~np.isfinite(block)
             good = int(np.argwhere(bad)[0][0]) if bad.any() else len(keep)
-            for j, row in zip(keep[:good], block[:good].tolist()):
-                recorder.write((done + j) * self.h, row)
+            rows = recorder.reserve(good)
+            rows[:, 0] = (done + keep[:good]) * self.h
+            rows[:, 1:] = block[:good]
+            recorder.commit(good)
             if bad.any():
-                t_bad = (done + keep[good]) * self.h
+                t_bad = (done + int(keep[good])) * self.h
                 signal = names[int(np.argwhere(bad[good])[0][0])]
                 failure = SimulationFailure(
                     f"non-finite value of {signal} at t = {t_bad:g} s",

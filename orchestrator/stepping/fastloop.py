@@ -15,8 +15,8 @@ at run time, cached, see :mod:`orchestrator.stepping.native`) that calls the FMU
 ``fmiGetReal``/``fmiDoStep`` (newStep true; FMI 1.0 has no FMU state, so no rollback and no
 loops, and no own stop: a status worse than warning fails; ``KIND_FMI1``) through the function
 pointers of the libraries FMPy loaded, and the blocks' generated functions (``KIND_BLOCK``)
-directly, with a fixed connection table, and writes the recorded rows into a preallocated
-buffer: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or ``TICK_BUDGET`` visited
+directly, with a fixed connection table, and writes the recorded rows straight into the
+recorder's float64 storage: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or ``TICK_BUDGET`` visited
 instants, so Ctrl-C/SIGTERM and progress are seen often).
 
 It is a transcription of the reference, operation for operation, so trajectories are identical
@@ -1049,7 +1049,6 @@ class FastLoop:
                 setattr(loop, field, keep[field].ctypes.data_as(ctype))
         self.loop = loop
         self.n_rec = len(signals)
-        self._rows = np.empty((0, self.n_rec + 1))
 
     def _new_block(self, lib: ctypes.CDLL, comp: BlockComponent,
                    code: native_blocks.BlockLibrary, u: np.ndarray, offset: int) -> int:
@@ -1091,21 +1090,23 @@ class FastLoop:
         return {n: float(self._keep["stopped_at"][k]) for k, n in enumerate(self.names)
                 if self._keep["stopped"][k]}
 
-    def run_chunk(self, max_rows: int | None = None) -> tuple[np.ndarray, bool]:
-        """Run until ``max_rows`` (default :data:`CHUNK_ROWS`) rows are recorded, the tick
-        budget is spent or the stop time; (rows, finished).
+    def run_chunk(self, out: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Run until ``len(out)`` rows are recorded, the tick budget is spent or the stop
+        time; (rows, finished).
 
-        ``rows[:, 0]`` is the time in s, then the recorded signals (a view of a buffer the
-        next call overwrites). A failure raises
-        :class:`SimulationFailure` with ``rows`` (those recorded before it) attached."""
-        max_rows = max_rows or CHUNK_ROWS
-        if self._rows.shape[0] != max_rows:
-            self._rows = np.empty((max_rows, self.n_rec + 1))
-        rows = self._rows  # reused: the caller copies the rows it keeps
+        The rows are written into ``out``, a C-contiguous (max rows, 1 + signals) float64
+        array (the recorder's storage, :meth:`orchestrator.output.recording.Recorder.reserve`):
+        ``rows`` is its filled part, ``rows[:, 0]`` the time in s, then the recorded signals.
+        A failure raises :class:`SimulationFailure` with ``rows`` (those recorded before it)
+        attached."""
+        if out.dtype != np.float64 or not out.flags.c_contiguous or \
+                out.ndim != 2 or out.shape[1] != self.n_rec + 1:
+            raise ValueError(f"run_chunk needs a C-contiguous float64 (rows, {self.n_rec + 1})"
+                             f" array, got {out.dtype} {out.shape}")
         n = ctypes.c_int64(0)
-        code = library().fastloop_run(ctypes.byref(self.loop), max_rows,
-                                      rows.ctypes.data_as(_F64), ctypes.byref(n))
-        rows = rows[:n.value]
+        code = library().fastloop_run(ctypes.byref(self.loop), len(out),
+                                      out.ctypes.data_as(_F64), ctypes.byref(n))
+        rows = out[:n.value]
         if code < 0:
             failure = self._failure(code)
             failure.rows = rows

@@ -636,14 +636,15 @@ def _stepping(loop, reason: str | None) -> dict:
 
 
 def _run_chunk(loop, recorder: Recorder) -> bool:
-    """One call into the C loop; its rows go to the recorder (also those before a failure).
-    True when the run reached its stop time."""
+    """One call into the C loop, writing its rows into the recorder's storage (also those
+    before a failure). True when the run reached its stop time."""
+    from orchestrator.stepping.fastloop import CHUNK_ROWS
     try:
-        rows, finished = loop.run_chunk()
+        rows, finished = loop.run_chunk(recorder.reserve(CHUNK_ROWS))
     except SimulationFailure as failure:
-        recorder.write_rows(failure.rows)
+        recorder.commit(len(failure.rows))
         raise
-    recorder.write_rows(rows)
+    recorder.commit(len(rows))
     return finished
 
 
