@@ -49,7 +49,7 @@ typedef unsigned __int128 u128;
 #define BITS %(bits)d
 static const char PAIRS[201] = "%(pairs)s";
 
-static inline uint32_t pow5bits(int32_t e) { return (uint32_t)(((uint32_t)e * 1217359u) >> 19) + 1; }
+static inline uint32_t pow5bits(int32_t e) { return (((uint32_t)e * 1217359u) >> 19) + 1; }
 static inline uint32_t log10_pow2(int32_t e) { return ((uint32_t)e * 78913u) >> 18; }
 static inline uint32_t log10_pow5(int32_t e) { return ((uint32_t)e * 732923u) >> 20; }
 
@@ -219,7 +219,8 @@ _LIBRARY: ctypes.CDLL | None | bool = None
 
 def source() -> str:
     """The C source of the formatter (tables included)."""
-    return _INCLUDES + _tables() + _SOURCE % {"bits": _BITS, "pairs": "".join(f"{k:02d}" for k in range(100))}
+    pairs = "".join(f"{k:02d}" for k in range(100))
+    return _INCLUDES + _tables() + _SOURCE % {"bits": _BITS, "pairs": pairs}
 
 
 def _library() -> ctypes.CDLL | None:
