@@ -91,7 +91,8 @@ def _text_line(cells: Sequence[str]) -> str:
 
 def _write_all(handle: io.RawIOBase, data: bytes | memoryview) -> None:
     """Write every byte of ``data`` to the unbuffered file ``handle``."""
-    view = memoryview(data).cast("B")
+    view = memoryview(data)
+    view = view.cast("B") if view.nbytes else b""  # (cast refuses a shape with a 0)
     while view:
         view = view[handle.write(view):]
 
