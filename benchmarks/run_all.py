@@ -12,6 +12,7 @@ import time
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
 from benchmarks import export, fmu_chain, native_paths, sweep, tagv_circle  # noqa: E402
+from benchmarks import recording  # noqa: E402
 from benchmarks.common import machine  # noqa: E402
 from models import strict_json  # noqa: E402
 from models.errors import InputError  # noqa: E402
@@ -84,6 +85,7 @@ def markdown(results: dict) -> str:
         lines += _sweep(s)
     lines += _export(results["export"])
     lines += _native_paths(results["native_paths"])
+    lines += recording.markdown(results["recording"])
     return "\n".join(lines) + "\n"
 
 
@@ -125,7 +127,8 @@ def _export(e: dict) -> list[str]:
 def main() -> None:
     results = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
     for name, module in (("fmu_chain", fmu_chain), ("tagv_circle", tagv_circle),
-                         ("native_paths", native_paths), ("sweep", sweep), ("export", export)):
+                         ("native_paths", native_paths), ("sweep", sweep), ("export", export),
+                         ("recording", recording)):
         started = time.perf_counter()
         try:
             results[name] = module.run()
