@@ -158,6 +158,8 @@ class Recorder:
 
     def write(self, t: float, values: Sequence[float]) -> None:
         """Append the row at time ``t`` s."""
+        if isinstance(values, np.ndarray):
+            values = values.tolist()  # Python floats: many times faster to gather than numpy's
         self._pending.extend([t, *values])  # one call: a row is in entirely or not at all
         if len(self._pending) >= _PENDING_VALUES:
             self._collect()
