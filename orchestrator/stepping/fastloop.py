@@ -16,8 +16,8 @@ at run time, cached, see :mod:`orchestrator.stepping.native`) that calls the FMU
 loops, and no own stop: a status worse than warning fails; ``KIND_FMI1``) through the function
 pointers of the libraries FMPy loaded, and the blocks' generated functions (``KIND_BLOCK``)
 directly, with a fixed connection table, and writes the recorded rows straight into the
-recorder's float64 storage: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or ``TICK_BUDGET`` visited
-instants, so Ctrl-C/SIGTERM and progress are seen often).
+recorder's float64 storage: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or
+``TICK_BUDGET`` visited instants, so Ctrl-C/SIGTERM and progress are seen often).
 
 It is a transcription of the reference, operation for operation, so trajectories are identical
 (tested bit for bit in tests/test_fast_paths.py and tests/test_native_loop.py):
