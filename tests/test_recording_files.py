@@ -172,10 +172,15 @@ def test_fmu_integers_booleans_and_strings_are_written_as_before(tmp_path):
     assert (case / "results.strings.csv").read_text() == expected.getvalue()
 
 
-def test_write_result_csv_keeps_repr_of_special_values(tmp_path):
-    values = np.array([math.nan, math.inf, -math.inf, -0.0, 0.0, 5e-324, 2.2250738585072014e-308,
-                       1.7976931348623157e308, 1e16, 1e15 + 0.5, 1e-5, 1e-4, 0.1 + 0.2, 3.0,
-                       -123456789.0, 2.0 ** 60])
+def test_write_result_csv_keeps_repr_of_special_and_of_any_double(tmp_path):
+    special = [math.nan, math.inf, -math.inf, -0.0, 0.0, 5e-324, 2.2250738585072014e-308,
+               1.7976931348623157e308, 1e16, 1e15 + 0.5, 1e-5, 1e-4, 0.1 + 0.2, 3.0,
+               -123456789.0, 2.0 ** 60]
+    powers = [10.0 ** k for k in range(-323, 309)] + [2.0 ** k for k in range(-1074, 1024)]
+    rng = np.random.default_rng(21)
+    any_bits = rng.integers(-2 ** 63, 2 ** 63 - 1, size=200_000, dtype=np.int64).view(float)
+    values = np.concatenate([special, powers, np.nextafter(powers, 0.0), any_bits,
+                             rng.standard_normal(50_000), np.round(rng.uniform(-9, 9, 50_000), 3)])
     result = Result(np.arange(len(values)) * 0.1, {"a,b": values, "c": -values},
                     {"a,b": "m", "c": None})
     path = write_result(result, tmp_path / "r.csv")
