@@ -136,7 +136,7 @@ def test_rows_stream_to_disk_as_repr_and_an_interrupted_run_keeps_them(tmp_path,
     assert lines[0] == old_csv(HEADER, [])
     assert b"".join(lines[1:]) == old_csv(HEADER, rows[:len(lines) - 1].tolist())[
         len(lines[0]):]
-    code, text, _ = interrupt(proc, signum)
+    code, text = interrupt(proc, signum)
     assert code == 1 and f"interrupted by {signum.name}" in text, text
     assert not (case / "results.csv").exists()
     rows = table(case, "results.incomplete")
