@@ -84,6 +84,12 @@ class Component(abc.ABC):
     def do_step(self, tick: int) -> None:
         """Advance from ``tick`` to ``tick + step_ticks`` with the inputs held."""
 
+    def held_outputs(self, tick: int) -> np.ndarray:
+        """The outputs at ``tick``, the component's current time, for its current inputs,
+        without taking a new sample: what Gauss-Seidel passes on to the components after it
+        (README "Interface timing"). By default :meth:`outputs`."""
+        return self.outputs(tick)
+
     @abc.abstractmethod
     def get_state(self) -> Any:
         """A snapshot for :meth:`set_state` (rollback)."""
@@ -154,6 +160,13 @@ class ComponentSpec(abc.ABC):
     @property
     def can_rollback(self) -> bool:
         """Its runtime can save and restore its state (needed to iterate an algebraic loop)."""
+        return True
+
+    @property
+    def continuous_states(self) -> bool:
+        """The component may have continuous states: its step changes its outputs beyond the
+        passing of time (True unless known otherwise). Gauss-Seidel passes on the outputs of
+        one with states after its step, of one without at the step's start."""
         return True
 
     @property
@@ -243,6 +256,10 @@ class BlockSpec(ComponentSpec):
     @property
     def can_rollback(self) -> bool:
         return self._can_rollback
+
+    @property
+    def continuous_states(self) -> bool:
+        return bool(self.block.states)
 
     @property
     def sample_period(self) -> float | None:
@@ -340,6 +357,14 @@ class BlockComponent(Component):
         self._pending = None
         if self._advance is not None:
             self.x = np.asarray(self._advance(t, self.x, self.z, self.u, self.p)).ravel()
+
+    def held_outputs(self, tick: int) -> np.ndarray:
+        """The outputs with the discrete state valid at ``tick`` (the update taken at this
+        sample instant, else the latest): no update is computed."""
+        z = self._pending[1] if self._pending is not None and self._pending[0] == tick \
+            else self.z
+        t = self.time_base.seconds(tick)
+        return np.asarray(self._output(t, self.x, z, self.u, self.p)).ravel()
 
     def get_state(self) -> Any:
         return (self.x.copy(), self.z.copy(), self._pending)
