@@ -33,6 +33,7 @@ from models import strict_json
 from models.columns import split_header
 from models.errors import InputError
 from models.owned_files import naming, place
+from orchestrator.output.csv_rows import csv_rows
 from orchestrator.output.result import Result
 
 #: MATLAB's namelengthmax
@@ -67,16 +68,16 @@ def column_label(name: str, unit: str | None) -> str:
 
 # ----------------------------------------------------------------------------- CSV
 def write_csv(result: Result, path: str | os.PathLike) -> pathlib.Path:
-    """CSV with a ``name [unit]`` header row, time first; values with full precision."""
+    """CSV with a ``name [unit]`` header row, time first; every value as ``repr(float)``
+    (:func:`orchestrator.output.csv_rows.csv_rows`)."""
     names = result.names
     header = [column_label("time", "s")] + [column_label(n, result.units.get(n)) for n in names]
     data = np.column_stack([result.time] + [result.signals[n] for n in names])
 
     def write(tmp: pathlib.Path) -> None:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(",".join(_csv_field(h) for h in header) + "\n")
-            for row in data:
-                fh.write(",".join(repr(float(v)) for v in row) + "\n")
+        with open(tmp, "wb") as fh:
+            fh.write((",".join(_csv_field(h) for h in header) + "\n").encode("utf-8"))
+            fh.write(csv_rows(data))
     return _atomic(path, write)
 
 
