@@ -15,12 +15,29 @@ A block library of your own is a Python file (or an installed package) that buil
 
 A scenario names the file under ``libraries:``; see README.md, "Your own blocks". Blocks can
 also be written as equations in YAML (:mod:`models.equations`).
-"""
-from models.block import (CONNECTOR_KINDS, Block, BlockBuilder, BlockDefinitionError, Connector,
-                          Variable, clip, saturation, smooth_sign)
-from models.errors import InputError
-from models.registry import create, load_library, register, unload_library
 
-__all__ = ["Block", "BlockBuilder", "BlockDefinitionError", "CONNECTOR_KINDS", "Connector",
-           "InputError", "Variable", "clip", "create", "load_library", "register", "saturation",
-           "smooth_sign", "unload_library"]
+The names are imported on first use (PEP 562): importing a light submodule such as
+:mod:`models.errors` does not import CasADi.
+"""
+from __future__ import annotations
+
+import importlib
+
+#: public name -> the module defining it
+_HOMES = {**dict.fromkeys(("CONNECTOR_KINDS", "Block", "BlockBuilder", "BlockDefinitionError",
+                           "Connector", "Variable", "clip", "saturation", "smooth_sign"),
+                          "models.block"),
+          "InputError": "models.errors",
+          **dict.fromkeys(("create", "load_library", "register", "unload_library"),
+                          "models.registry")}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    """The public name ``name``, imported from its module on first use."""
+    if name not in _HOMES:
+        raise AttributeError(f"module 'models' has no attribute '{name}'")
+    value = getattr(importlib.import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value

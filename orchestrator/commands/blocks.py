@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 
-from models import registry, strict_json
 from models.errors import InputError
 
 HELP = "the block library: levels, parameters (defaults, units, ranges), states and their " \
@@ -28,6 +27,8 @@ def catalogue_entries(block: str | None = None) -> list[dict]:
     """One dict per (block, level): the block's :meth:`~models.block.Block.describe` (block,
     level, description, inputs, outputs, parameters, states with ``start_key``, discrete
     states, connectors, sample period, and ``origin`` where the registry gives one)."""
+    from models import registry
+
     names = [block] if block else registry.blocks()
     entries = []
     for name in names:
@@ -81,6 +82,8 @@ def _detail(e: dict) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the catalogue as text or JSON."""
+    from models import registry, strict_json
+
     for library in args.library:
         registry.load_library(library)
     entries = catalogue_entries(args.block)

@@ -4,9 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from orchestrator.scenarios.build import build_system, scenario_warnings
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.scenarios.schema import cases
 
 HELP = "validate a scenario without running it (exit 0 valid, 2 invalid)"
 
@@ -18,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the scenario and build the system of every case; warnings go to stderr."""
+    from orchestrator.scenarios.build import build_system, scenario_warnings
+    from orchestrator.scenarios.schema import cases
+
     scenario, sources, folder = load_from_args(args)
     expanded = cases(scenario)
     warnings: list[str] = []

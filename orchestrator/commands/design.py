@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+from typing import TYPE_CHECKING
 
-from models import registry, strict_json
-from models.design.report import THESIS_PLANTS, DesignReport, design_report
 from models.errors import InputError
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.design.workflow import run_design
+
+if TYPE_CHECKING:
+    from models.design.report import DesignReport
 
 HELP = "energy-based SMC design of the scenario's plant: derive, synthesise, verify"
 
@@ -36,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _thesis_report(scenario, name: str, out: pathlib.Path | None) -> DesignReport:
     """The thesis's checks of component ``name`` (a thesis plant)."""
+    from models import registry
+    from models.design.report import design_report
+
     comp = scenario.components[name]
     plant = registry.create(comp.block, comp.level, **comp.options)
     if comp.block == "tracked_vehicle" and "omega_z" not in plant.names("states"):
@@ -47,6 +51,10 @@ def _thesis_report(scenario, name: str, out: pathlib.Path | None) -> DesignRepor
 
 def run(args: argparse.Namespace) -> int:
     """Build the report of the scenario's plant."""
+    from models import strict_json
+    from models.design.report import THESIS_PLANTS, DesignReport
+    from orchestrator.design.workflow import run_design
+
     scenario, sources, folder = load_from_args(args)
     out = pathlib.Path(args.out or pathlib.Path("build") / "design" / scenario.name)
     if scenario.design is not None:

@@ -13,12 +13,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-from fmus.export import default_experiment, export_fmu
-from fmus.model_description import Experiment
-from fmus.wrapper_config import SolverSettings
-from models import registry
 from models.errors import InputError
-from orchestrator.output.outputs import output_file
 
 HELP = "export a block (or a scenario component) as a self-contained FMI 2.0/3.0 FMU"
 
@@ -58,6 +53,9 @@ def _block_values(items: list[str]) -> dict[str, float]:
 
 
 def _from_block(args: argparse.Namespace):
+    from fmus.export import default_experiment
+    from models import registry
+
     if args.component:
         raise InputError("smcosim export: --component belongs to the scenario form "
                          "(smcosim export SCENARIO.yaml --component NAME)")
@@ -71,6 +69,9 @@ def _from_block(args: argparse.Namespace):
 
 
 def _from_scenario(args: argparse.Namespace):
+    from fmus.model_description import Experiment
+    from fmus.wrapper_config import SolverSettings
+    from models import registry
     from orchestrator.scenarios.schema import load_scenario
 
     if not args.component:
@@ -104,6 +105,10 @@ def _from_scenario(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     """Export and print the path of the FMU."""
+    from fmus.export import export_fmu
+    from fmus.wrapper_config import SolverSettings
+    from orchestrator.output.outputs import output_file
+
     output_file(args.output, "smcosim export -o", ".fmu")
     if args.target.endswith((".yaml", ".yml")):
         block, values, experiment, solver = _from_scenario(args)

@@ -6,8 +6,6 @@ import argparse
 import pathlib
 
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.output.outputs import output_file
-from orchestrator.ssp import export_ssp
 
 HELP = "export a scenario as an SSP archive (SystemStructure.ssd + one FMU per component)"
 
@@ -23,6 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Export and print the path."""
+    from orchestrator.output.outputs import output_file
+    from orchestrator.ssp import export_ssp
+
     output_file(args.output, "smcosim export-ssp -o", ".ssp")
     scenario, sources, folder = load_from_args(args)
     path = export_ssp(scenario, folder, pathlib.Path(args.output), sources, args.case)

@@ -7,11 +7,12 @@ import argparse
 import json
 import pathlib
 import sys
+from typing import TYPE_CHECKING
 
-from orchestrator.calibration import METHODS, Outcome, Problem, Settings, design_start, \
-    make_problem, read_study, solve, thesis_targets
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.output.progress import count_bar
+
+if TYPE_CHECKING:
+    from orchestrator.calibration import Outcome, Problem, Settings
 
 HELP = ("fit scenario values to measured trajectories or metric targets (least squares, "
         "local or global, parallel, resumable)")
@@ -24,7 +25,8 @@ def add_search_arguments(parser: argparse.ArgumentParser, default_output: str) -
                         help="a free value with bounds, e.g. components.motor.parameters.J="
                              "1e-5:1e-3; KEY=a|b|c a discrete choice (global method); "
                              "KEY1,KEY2=LO:HI tied keys (repeatable)")
-    parser.add_argument("--method", default="local", choices=METHODS,
+    # = orchestrator.calibration.METHODS, not imported: the parser stays light
+    parser.add_argument("--method", default="local", choices=("local", "global"),
                         help="local: least squares / SLSQP from the start point; global: "
                              "differential evolution over the ranges")
     parser.add_argument("--max-iterations", type=int, default=20,
@@ -63,12 +65,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def settings_of(args: argparse.Namespace) -> Settings:
     """The search settings from the command line."""
+    from orchestrator.calibration import Settings
+
     return Settings(args.method, args.max_iterations, args.diff_step, args.popsize, args.seed,
                     args.sensitivity)
 
 
 def search(args: argparse.Namespace, problem: Problem, kind: str) -> Outcome:
     """Run ``problem`` with a progress bar into the output folder; print where things are."""
+    from orchestrator.calibration import solve
+    from orchestrator.output.progress import count_bar
+
     out = pathlib.Path(args.output or pathlib.Path("results") /
                        f"{problem.scenario.name}_{kind}")
     # an optimiser's number of runs is not known ahead: a counter with the elapsed time
@@ -99,6 +106,8 @@ def search(args: argparse.Namespace, problem: Problem, kind: str) -> Outcome:
 def apply_study(args: argparse.Namespace) -> None:
     """When SCENARIO is a study file (``study: fit``), take the scenario, --set, --param,
     targets and settings from it (options given on the command line are added to them)."""
+    from orchestrator.calibration import read_study
+
     study = read_study(args.scenario)
     if study is None:
         return
@@ -119,6 +128,8 @@ def apply_study(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 when the fit finished."""
+    from orchestrator.calibration import design_start, make_problem, thesis_targets
+
     apply_study(args)
     scenario, sources, folder = load_from_args(args)
     if args.thesis_targets:

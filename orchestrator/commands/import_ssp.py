@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import pathlib
 
-from orchestrator.ssp import import_ssp
-
 HELP = "import an SSP archive as a scenario (FMUs extracted into <scenario>_fmus/)"
 
 
@@ -18,6 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Import and print the path of the scenario."""
+    from orchestrator.ssp import import_ssp
+
     path = import_ssp(pathlib.Path(args.ssp), pathlib.Path(args.output))
     print(f"wrote {path}; run it with: smcosim run {path}")
     return 0

@@ -28,23 +28,16 @@ root_locus.png) to ``--out``.
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 import sys
+from typing import TYPE_CHECKING
 
-import casadi as ca
-import numpy as np
-from scipy.optimize import least_squares
-
-from models import registry
-from models.design.linearize import StateSpace, linearize
-from models.design.root_locus import classify, plot_root_locus
 from models.errors import InputError
-from models.strict_json import write_json
-from orchestrator.scenarios.build import build_system, located
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.stepping.fusion import fuse
-from orchestrator.design.linearization import fused_gain_sweep, interconnected_state_space
-from orchestrator.scenarios.schema import apply_overrides, cases, parse_override
+
+if TYPE_CHECKING:
+    import numpy as np
 
 HELP = "linearise the composed system, one component, or the loop between two signals"
 MAX_POINTS = 10000
@@ -81,7 +74,7 @@ def _range(text: str | None) -> tuple[float, float]:
         lo, hi = (float(v) for v in (text or "").split(":"))
     except ValueError:
         raise InputError(f"--range: expected A:B with two numbers, got '{text}'") from None
-    if not (np.isfinite(lo) and np.isfinite(hi)) or not hi > lo:
+    if not (math.isfinite(lo) and math.isfinite(hi)) or not hi > lo:
         raise InputError(f"--range: the end {hi} must be above the start {lo} (finite)")
     return lo, hi
 
@@ -91,6 +84,9 @@ def equilibrium(rate, x0: np.ndarray, tol: float = 1e-9, settled=None) -> dict:
     bounded work); when that search stalls (a saturated law has a flat residual) and
     ``settled`` is given, the search restarts from ``settled()`` (the state the run reaches
     at its stop time). Returns the point and how far the start is from being an equilibrium."""
+    import numpy as np
+    from scipy.optimize import least_squares
+
     x0 = np.asarray(x0, dtype=float)
     start = float(np.max(np.abs(rate(x0)), initial=0.0))
 
@@ -142,6 +138,8 @@ def describe_point(point: dict) -> str:
 def select_case(scenario, label: str | None, overrides: list[str] | None = None):
     """The scenario of one matrix case by label (None: the scenario itself) with the ``--set``
     ``overrides`` applied after the case's own; returns (scenario, keys both set)."""
+    from orchestrator.scenarios.schema import apply_overrides, cases, parse_override
+
     if label is None:
         return scenario, []
     found = {" / ".join(p for p in (r, c) if p): (r, c, s) for r, c, s in cases(scenario)}
@@ -163,6 +161,8 @@ def select_case(scenario, label: str | None, overrides: list[str] | None = None)
 
 def _fused_equilibrium(fused, scenario) -> dict:
     """The (nearest) equilibrium of a fused system, with the stop-time state as fallback."""
+    import numpy as np
+
     exp = scenario.experiment
 
     def settled() -> np.ndarray:
@@ -177,6 +177,10 @@ def _fused_equilibrium(fused, scenario) -> dict:
 def _along_trajectory(fused, scenario, at_time: float | None):
     """State space at the state reached at ``at_time`` s; residual = |der(x)| there. Also
     returns the operating point (t, x, z)."""
+    import numpy as np
+
+    from models.design.linearize import StateSpace
+
     exp = scenario.experiment
     t = exp.stop if at_time is None else at_time
     if not 0 < t <= exp.stop:
@@ -197,6 +201,13 @@ def _along_trajectory(fused, scenario, at_time: float | None):
 
 def _component(scenario, sources, folder: pathlib.Path, name: str, at: str):
     """One component alone: a block by its Jacobians, an FMU numerically."""
+    import casadi as ca
+    import numpy as np
+
+    from models import registry
+    from models.design.linearize import StateSpace, linearize
+    from orchestrator.scenarios.build import located
+
     if name not in scenario.components:
         raise InputError(f"--component '{name}': no such component; the components are "
                          f"{list(scenario.components)}")
@@ -232,6 +243,13 @@ def _component(scenario, sources, folder: pathlib.Path, name: str, at: str):
 def _between_points(scenario, sources, folder, signal: str, outputs: list[str]):
     """The closed loop from a perturbation d added to ``signal`` where it enters its
     connections (u_target = scale (signal + d)) to ``outputs``."""
+    import numpy as np
+
+    from models.design.linearize import StateSpace
+    from orchestrator.scenarios.build import build_system
+    from orchestrator.scenarios.schema import apply_overrides
+    from orchestrator.stepping.fusion import fuse
+
     fused = fuse(build_system(scenario, sources, folder))
     point = _fused_equilibrium(fused, scenario)
     x = point.pop("x")
@@ -275,6 +293,15 @@ def _between_points(scenario, sources, folder, signal: str, outputs: list[str]):
 
 def run(args: argparse.Namespace) -> int:
     """Linearise, print the poles, optionally sweep a gain."""
+    import numpy as np
+
+    from models.design.linearize import StateSpace
+    from models.design.root_locus import classify, plot_root_locus
+    from models.strict_json import write_json
+    from orchestrator.design.linearization import fused_gain_sweep, interconnected_state_space
+    from orchestrator.scenarios.build import build_system
+    from orchestrator.stepping.fusion import fuse
+
     if args.time is not None and args.at != "time":
         raise InputError("--time goes with --at time")
     if args.range and not args.root_locus:

@@ -6,7 +6,6 @@ import pathlib
 import sys
 
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.runner import run_scenario
 
 HELP = "run a scenario: results, metrics.json, report.md and plots in DIR"
 
@@ -21,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 when every case completed, 1 when a case failed (its partial results are kept)."""
+    from orchestrator.runner import run_scenario
+
     scenario, sources, folder = load_from_args(args)
     out = pathlib.Path(args.output or pathlib.Path("results") / scenario.name)
     complete = run_scenario(scenario, sources, folder, out, progress=not args.quiet,

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+from typing import TYPE_CHECKING
 
-from orchestrator.scenarios.schema import Scenario, SourceMap, load_scenario
+if TYPE_CHECKING:
+    from orchestrator.scenarios.schema import Scenario, SourceMap
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,4 +19,6 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_from_args(args: argparse.Namespace) -> tuple[Scenario, SourceMap, pathlib.Path]:
     """Load and validate the scenario named on the command line."""
+    from orchestrator.scenarios.schema import load_scenario
+
     return load_scenario(args.scenario, args.overrides)

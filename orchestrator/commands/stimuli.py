@@ -5,10 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-from models import strict_json
-from orchestrator.scenarios.schema import Stimulus
-from orchestrator.scenarios.stimuli import STIMULUS_KEYS
-
 HELP = "list the stimulus types (constant, step, ramp, sine, table) with their keys and units"
 
 
@@ -19,6 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def stimulus_entries() -> dict[str, list[dict]]:
     """Type -> its keys as {key, unit, default, description} ("U" is the stimulus's unit)."""
+    from orchestrator.scenarios.schema import Stimulus
+    from orchestrator.scenarios.stimuli import STIMULUS_KEYS
+
     fields = Stimulus.model_fields
     out = {}
     for kind, keys in STIMULUS_KEYS.items():
@@ -33,6 +32,8 @@ def stimulus_entries() -> dict[str, list[dict]]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the stimulus types as text or JSON."""
+    from models import strict_json
+
     entries = stimulus_entries()
     if args.json:
         print(strict_json.dumps(entries))

@@ -7,8 +7,6 @@ import pathlib
 import sys
 
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.output.progress import count_bar, count_bar_format
-from orchestrator.sweep import SweepSpec, run_sweep
 
 HELP = "sweep scenario values over a grid / random samples, in parallel or on Dask; resumable"
 
@@ -38,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 when every point finished, 1 when a point failed (recorded with its message)."""
+    from orchestrator.output.progress import count_bar, count_bar_format
+    from orchestrator.sweep import SweepSpec, run_sweep
+
     scenario, sources, folder = load_from_args(args)
     spec = SweepSpec.from_texts(args.grid, args.random, args.samples, args.seed)
     out = pathlib.Path(args.output or pathlib.Path("results") / f"{scenario.name}_sweep")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from orchestrator.calibration import design_start, make_problem, parse_param
 from orchestrator.commands.fit import add_search_arguments, search
 from orchestrator.commands.scenario_args import load_from_args
 
@@ -24,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 when the tuning finished and every constraint is met, 1 when one is not."""
+    from orchestrator.calibration import design_start, make_problem, parse_param
+
     scenario, sources, folder = load_from_args(args)
     start = design_start(args.scenario, scenario, args.overrides)
     free = {key for text in args.param for key in parse_param(text).keys}
