@@ -406,7 +406,7 @@ class BlockBuilder:
                  min: float | None, max: float | None, min_exclusive: bool = False) -> ca.SX:
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         sym = ca.SX.sym(name)
         var = Variable(name, unit, float(start), description, min, max,
@@ -435,7 +435,7 @@ class BlockBuilder:
         exported FMUs (a calculatedParameter). ``formula`` is the text shown for it."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         expr = ca.SX(expr)
         known = {v.name for v, _ in self._groups["parameters"]} | {
             v.name for v, _, _ in self._derived}
@@ -490,7 +490,7 @@ class BlockBuilder:
         """Declare an output ``name = expr``; returns the expression for reuse."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         expr = ca.SX(expr)
         self._outputs.append((Variable(name, unit, 0.0, description, min, max), expr))

@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib
-import importlib.metadata
 import importlib.util
 import pathlib
 import sys
@@ -236,6 +235,8 @@ def _check_library(names: list[str], where: str) -> None:
 
 def _load_packages() -> None:
     """Import the modules installed packages declare in the ``smcosim.blocks`` group."""
+    import importlib.metadata  # ~50 ms: only when a block is not built in
+
     global _PACKAGES_LOADED
     if _PACKAGES_LOADED:
         return

@@ -32,7 +32,6 @@ from orchestrator.output import metrics as M
 from orchestrator.scenarios.build import build_system, located, recorded_signals, \
     scenario_warnings, stale_surface_slopes, surface_slope
 from orchestrator.stepping.compiled import CompiledSystem
-from orchestrator.output.plots import draw
 from orchestrator.output.progress import advance_to, simulation_bar
 from orchestrator.output.outputs import OutputLock
 from orchestrator.output.recording import Recorder
@@ -405,6 +404,10 @@ def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
                 ) -> list[pathlib.Path]:
     """One figure per plot and matrix column, the column's rows overlaid; a surface slope that
     names a parameter is drawn once per distinct value of the cases' models."""
+    if not scenario.plots:
+        return []
+    from orchestrator.output.plots import draw  # matplotlib (~1 s): only when there are plots
+
     columns = list(dict.fromkeys(col for _, col in results))
     drawn = []
     for col in columns:

@@ -162,7 +162,6 @@ def check_mode(scenario: Scenario, system: System, sources: SourceMap) -> None:
     """InputError (at ``experiment``) unless the run's timing fits one integer time base and
     the experiment's mode can run this system (compiled/fused: symbolic blocks only, no
     delays or algebraic loops)."""
-    from orchestrator.stepping.compiled import CompiledSystem
     from orchestrator.stepping.master import check_loops, plan
 
     exp = scenario.experiment
@@ -183,6 +182,8 @@ def check_mode(scenario: Scenario, system: System, sources: SourceMap) -> None:
             check_loops(system, timing, exp.loop_solver)
     with located(sources, ("experiment", "mode")):
         if exp.mode == "compiled":
+            from orchestrator.stepping.compiled import CompiledSystem
+
             CompiledSystem(system, exp.step, exp.record_step)
         elif exp.mode == "fused":
             system.fuse()

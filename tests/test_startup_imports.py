@@ -1,0 +1,156 @@
+"""Issue 21 - every command starts in a blink: it imports only what it uses.
+
+Measured on the command line itself (``python -X importtime -m orchestrator.cli ...``, which
+names every module the process imported), never timed here (the timings are in benchmarks/):
+
+* ``--version``, ``--help`` and every ``CMD --help`` import no heavy library (the parser only
+  declares arguments; each command imports its implementation when it runs);
+* ``check`` imports no plotting, Dask, SciPy or SymPy; ``run`` of a scenario without plots no
+  matplotlib; neither imports pint once the unit questions were answered before;
+* the remembered unit answers (models/units.py, models/disk_cache.py) give the same results as
+  pint itself, whatever state the cache is in: cold, warm, off, corrupt, or unwritable.
+"""
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+import fmi_test_models as T
+from orchestrator.cli import COMMAND_MODULES, build_parser
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+#: the libraries issue 21 names: none may be imported to print the version or the help
+HEAVY = {"casadi", "sympy", "matplotlib", "pint", "dask", "scipy", "pandas", "pydantic"}
+#: what a command needs only when it runs: not to declare its arguments either
+RUN_TIME = HEAVY | {"numpy", "fmpy", "yaml", "tqdm", "distributed", "control", "pyarrow"}
+
+UNITS_SCENARIO = """\
+name: units
+description: a speed in rpm and a force in kN into ports in rad/s and N
+components:
+  gear: {block: gearbox, level: ideal, parameters: {n: 1.0, r: 1.0}}
+stimuli:
+  speed: {type: constant, value: 60.0, unit: rpm}
+  thrust: {type: constant, value: 2.0, unit: kN}
+connections:
+  - {from: speed.y, to: gear.flange_a.w}
+  - {from: thrust.y, to: gear.track.f}
+experiment: {stop: 0.01, step: 0.001}
+record: [gear.track.v, gear.flange_a.tau]
+"""
+
+
+def smcosim(*argv, cache: pathlib.Path | str, cwd: pathlib.Path = ROOT
+            ) -> tuple[int, str, set[str]]:
+    """Run the CLI in a process of its own with the unit cache in ``cache`` ("" = off):
+    (exit code, stdout + stderr without the import lines, top-level packages imported)."""
+    env = os.environ | {"PYTHONPATH": str(ROOT), "SMCOSIM_CACHE_DIR": str(cache)}
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "orchestrator.cli",
+                           *map(str, argv)], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=600)
+    imported, text = set(), []
+    for line in proc.stderr.splitlines():
+        if line.startswith("import time:"):
+            imported.add(line.rsplit("|", 1)[1].strip().split(".")[0])
+        else:
+            text.append(line)
+    return proc.returncode, proc.stdout + "\n".join(text), imported
+
+
+@pytest.mark.parametrize("argv, shown", [(["--version"], "smcosim "),
+                                         (["--help"], "usage: smcosim")])
+def test_version_and_help_import_no_heavy_library(tmp_path, argv, shown):
+    code, text, imported = smcosim(*argv, cache=tmp_path / "cache")
+    assert code == 0 and shown in text, text
+    assert not imported & HEAVY, sorted(imported & HEAVY)
+
+
+@pytest.mark.parametrize("command", sorted(COMMAND_MODULES))
+def test_every_command_declares_its_arguments_without_its_implementation(tmp_path, command):
+    code, text, imported = smcosim(command, "--help", cache=tmp_path / "cache")
+    assert code == 0 and f"usage: smcosim {command}" in text, text
+    assert not imported & RUN_TIME, sorted(imported & RUN_TIME)
+
+
+def test_the_fit_methods_offered_are_the_calibrations():
+    """fit/tune declare --method without importing the calibration (a copy of its list)."""
+    from orchestrator.calibration import METHODS
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for command in ("fit", "tune"):
+        method = next(a for a in sub.choices[command]._actions if a.dest == "method")
+        assert tuple(method.choices) == METHODS
+
+
+def test_check_imports_no_plotting_dask_scipy_or_pint_once_units_are_known(tmp_path):
+    cache = tmp_path / "cache"
+    first = smcosim("check", "scenarios/tagv_circle.yaml", cache=cache)
+    second = smcosim("check", "scenarios/tagv_circle.yaml", cache=cache)
+    for code, text, _ in (first, second):
+        assert code == 0 and "valid: 1 case(s), 12 components, 43 connections" in text, text
+    assert "pint" in first[2]  # the first one asked pint
+    assert not second[2] & {"matplotlib", "dask", "distributed", "scipy", "sympy", "pandas",
+                            "pint"}, sorted(second[2])
+
+
+def test_a_run_without_plots_of_one_fmu_imports_no_matplotlib_sympy_or_pint(tmp_path):
+    fmu = T.build(T.MODELS["dahlquist"], 2, tmp_path / "fmus")
+    scenario = tmp_path / "one_fmu.yaml"
+    scenario.write_text(f"name: one_fmu\ndescription: one CS FMU, no plots\ncomponents:\n"
+                        f"  f: {{fmu: {fmu}, interface: cs, step: 0.001}}\n"
+                        f"experiment: {{stop: 1.0, step: 0.001}}\nrecord: [f.x, f.y]\n")
+    cache = tmp_path / "cache"
+    for _ in range(2):  # the first run answers the unit questions, the second reuses them
+        code, text, imported = smcosim("run", scenario, "-o", tmp_path / "out", "--quiet",
+                                       cache=cache)
+        assert code == 0, text
+    rows = (tmp_path / "out" / "results" / "one_fmu" / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 1001  # 1000 steps: dx/dt = -x from x = 1
+    assert float(rows[-1].split(",")[1]) == pytest.approx(math.exp(-1.0), rel=1e-6)
+    assert not imported & {"matplotlib", "sympy", "pint", "dask", "scipy", "pandas"}, \
+        sorted(imported)
+
+
+def _results(tmp_path: pathlib.Path, name: str, cache: pathlib.Path | str
+             ) -> tuple[str, set[str]]:
+    """The results.csv of the units scenario run with the unit cache ``cache``, and what
+    the run imported."""
+    scenario = tmp_path / "units.yaml"
+    scenario.write_text(UNITS_SCENARIO)
+    code, text, imported = smcosim("run", scenario, "-o", tmp_path / name, "--quiet",
+                                   cache=cache)
+    assert code == 0 and "Traceback" not in text, text
+    return (tmp_path / name / "results" / "units" / "results.csv").read_text(), imported
+
+
+def test_unit_conversions_are_pints_whatever_state_the_cache_is_in(tmp_path):
+    cache = tmp_path / "cache"
+    reference, imported = _results(tmp_path, "off", "")  # no cache: pint answers
+    assert "pint" in imported
+    last = reference.splitlines()[-1].split(",")
+    assert float(last[1]) == pytest.approx(2 * 3.141592653589793, rel=1e-15)  # 60 rpm, r 1 m
+    assert float(last[2]) == pytest.approx(2000.0, rel=1e-15)  # 2 kN on a 1 m sprocket
+    cold, imported = _results(tmp_path, "cold", cache)
+    assert cold == reference and "pint" in imported
+    warm, imported = _results(tmp_path, "warm", cache)
+    assert warm == reference and "pint" not in imported
+
+    answers = list(cache.glob("units-*.json"))
+    assert len(answers) == 1
+    answers[0].write_text('{"compatible\\u001frpm\\u001frad/s": ["value"')  # cut short
+    for pickle in (cache / "pint").glob("*.pickle"):
+        pickle.write_bytes(b"not a pickle")
+    corrupt, imported = _results(tmp_path, "corrupt", cache)
+    assert corrupt == reference and "pint" in imported
+    repaired, imported = _results(tmp_path, "repaired", cache)  # both caches written anew
+    assert repaired == reference and "pint" not in imported
+
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")  # a cache folder inside a file cannot be made, even by root
+    unwritable, _ = _results(tmp_path, "unwritable", blocked / "cache")
+    assert unwritable == reference
