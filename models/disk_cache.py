@@ -40,9 +40,10 @@ def cache_folder() -> pathlib.Path | None:
 
 
 def _digest(sources: Sequence[str], libraries: Sequence[str]) -> str:
-    """A digest of the source files' bytes and of where and when each library was installed."""
+    """A digest of the source files' bytes (this module's too: it encodes the answers) and of
+    where and when each library was installed."""
     h = hashlib.sha256()
-    for source in sources:
+    for source in (__file__, *sources):
         h.update(pathlib.Path(source).read_bytes())
     for library in libraries:
         spec = importlib.util.find_spec(library)  # finds it without importing it

@@ -33,7 +33,7 @@ class UnitError(ValueError):
 
 
 @functools.lru_cache(maxsize=None)
-def registry() -> pint.UnitRegistry:
+def pint_registry() -> pint.UnitRegistry:
     """pint's registry, built on first use; from pint's disk cache of its parsed definitions
     when there is one (a corrupt or unwritable one is removed and the definitions parsed)."""
     import pint
@@ -67,7 +67,7 @@ def _pint_spelling(unit: str) -> str:
 def parse(unit: str) -> pint.Unit:
     """Parse a unit string; raises UnitError with the offending text."""
     try:
-        return registry().Unit(_pint_spelling(unit))
+        return pint_registry().Unit(_pint_spelling(unit))
     except Exception as exc:  # pint raises several unrelated types
         raise UnitError(f"cannot parse unit '{unit}': {exc}") from None
 
@@ -92,8 +92,8 @@ def conversion(a: str, b: str) -> tuple[float, float]:
     """Return (factor, offset) such that value_in_b = factor * value_in_a + offset."""
     if not compatible(a, b):
         raise UnitError(f"unit '{a}' is not compatible with '{b}'")
-    q0 = registry().Quantity(0.0, parse(a)).to(parse(b)).magnitude
-    q1 = registry().Quantity(1.0, parse(a)).to(parse(b)).magnitude
+    q0 = pint_registry().Quantity(0.0, parse(a)).to(parse(b)).magnitude
+    q1 = pint_registry().Quantity(1.0, parse(a)).to(parse(b)).magnitude
     return float(q1 - q0), float(q0)
 
 
@@ -106,7 +106,7 @@ def base_exponents(unit: str) -> tuple[dict[str, int], float]:
     unit expression itself (e.g. "rad/s" -> rad=1, s=-1).
     """
     u = parse(unit)
-    q = registry().Quantity(1.0, u).to_base_units()
+    q = pint_registry().Quantity(1.0, u).to_base_units()
     names = {"kilogram": "kg", "meter": "m", "second": "s", "ampere": "A", "kelvin": "K",
              "mole": "mol", "candela": "cd", "radian": "rad"}
     exps: dict[str, int] = {}

@@ -20,7 +20,7 @@ def _early_stop(signum, frame) -> None:
 
 
 if __name__ == "__main__" or os.path.basename(sys.argv[0] or "") == "smcosim":
-    for _signum in (signal.SIGINT, signal.SIGTERM):  # before the heavy imports (~1 s)
+    for _signum in (signal.SIGINT, signal.SIGTERM):  # before any import of ours
         signal.signal(_signum, _early_stop)
 
 import argparse  # noqa: E402 - after the early handler, as everything below
