@@ -31,12 +31,13 @@ MAX_ANSWERS = 20000
 
 def cache_folder() -> pathlib.Path | None:
     """The folder for smcosim's caches: ``$SMCOSIM_CACHE_DIR`` (empty: None, no caching),
-    else ``$XDG_CACHE_HOME/smcosim``, else ``~/.cache/smcosim``."""
+    else ``$XDG_CACHE_HOME/smcosim``, else ``~/.cache/smcosim`` (None without a home)."""
     given = os.environ.get(CACHE_ENV)
     if given is not None:
         return pathlib.Path(given) if given else None
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return pathlib.Path(base) / "smcosim"
+    base = pathlib.Path(os.environ.get("XDG_CACHE_HOME")
+                        or os.path.join(os.path.expanduser("~"), ".cache"))
+    return base / "smcosim" if base.is_absolute() else None  # "~" unresolved: no cache
 
 
 def _digest(sources: Sequence[str], libraries: Sequence[str]) -> str:
