@@ -5,8 +5,9 @@ names every module the process imported), never timed here (the timings are in b
 
 * ``--version``, ``--help`` and every ``CMD --help`` import no heavy library (the parser only
   declares arguments; each command imports its implementation when it runs);
-* ``check`` imports no plotting, Dask, SciPy or SymPy; ``run`` of a scenario without plots no
-  matplotlib; neither imports pint once the unit questions were answered before;
+* ``check`` imports no plotting, Dask, SciPy or SymPy; ``run`` of a scenario without plots and
+  ``linearize`` without ``--root-locus`` no matplotlib; none imports pint once the unit
+  questions were answered before;
 * the remembered unit answers (models/units.py, models/disk_cache.py) give the same results as
   pint itself, whatever state the cache is in: cold, warm, off, corrupt, or unwritable.
 """
@@ -114,6 +115,14 @@ def test_a_run_without_plots_of_one_fmu_imports_no_matplotlib_sympy_or_pint(tmp_
     assert float(rows[-1].split(",")[1]) == pytest.approx(math.exp(-1.0), rel=1e-6)
     assert not imported & {"matplotlib", "sympy", "pint", "dask", "scipy", "pandas"}, \
         sorted(imported)
+
+
+def test_a_linearisation_without_root_locus_draws_nothing_and_imports_no_matplotlib(tmp_path):
+    code, text, imported = smcosim("linearize", "scenarios/motor_step.yaml", "--out",
+                                   tmp_path / "lin", cache=tmp_path / "cache")
+    assert code == 0 and "pole" in text, text
+    assert sorted(p.name for p in (tmp_path / "lin").iterdir()) == ["linearization.json"]
+    assert "matplotlib" not in imported
 
 
 def _results(tmp_path: pathlib.Path, name: str, cache: pathlib.Path | str

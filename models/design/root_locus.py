@@ -16,13 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from models.errors import InputError  # noqa: E402
+from models.errors import InputError
 
 
 ASYMPTOTIC, MARGINAL, UNSTABLE = "asymptotically stable", "marginally stable", "unstable"
@@ -168,6 +164,11 @@ class GainSweep:
 
 def plot_root_locus(locus: RootLocus, path: str, title: str) -> str:
     """Save the root locus (poles coloured by gain) as a PNG; returns the path."""
+    import matplotlib  # ~0.6 s: only when a locus is drawn
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     gains = np.repeat(locus.values[:, None], locus.poles.shape[1], axis=1)
     sc = ax.scatter(locus.poles.real.ravel(), locus.poles.imag.ravel(), c=gains.ravel(),
