@@ -14,6 +14,7 @@ is built from pint's own cache of its parsed definitions in the same folder.
 from __future__ import annotations
 
 import functools
+import math
 import re
 import shutil
 from typing import TYPE_CHECKING
@@ -119,3 +120,54 @@ def base_exponents(unit: str) -> tuple[dict[str, int], float]:
     if rad_power:
         exps["rad"] = rad_power
     return {k: v for k, v in exps.items() if v}, float(q.magnitude)
+
+
+@functools.lru_cache(maxsize=4096)
+def cycles(unit: str | pint.Unit) -> float:
+    """The power of Hz (cycles per second: hertz, kHz, ...) in a unit as written: 1 for "Hz",
+    -1 for "1/Hz", 0 for "rad/s". pint reads 1 Hz as 1/s, the same as 1 rad/s; a user means
+    one cycle, 2 pi rad, per second. Counting the Hz of each side tells the two apart."""
+    u = parse(unit) if isinstance(unit, str) else unit
+    return float(sum(power for name, power in u._units.items() if name.endswith("hertz")))
+
+
+def cycle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
+    """Why a quantity in ``a`` is not one in ``b`` although pint converts them with a factor
+    of 1 or (2 pi)^k off: their powers of Hz differ (Hz vs rad/s or 1/s: a frequency vs an
+    angular frequency, 2 pi apart). None when they agree or are not compatible at all."""
+    ua = parse(a) if isinstance(a, str) else a
+    ub = parse(b) if isinstance(b, str) else b
+    if ua.dimensionality != ub.dimensionality or cycles(ua) == cycles(ub):
+        return None
+    return (f"'{_shown(ua)}' and '{_shown(ub)}' differ in cycles: pint takes 1 Hz as 1 rad/s "
+            f"(and 1/s), "
+            f"but one cycle per second is 2 pi rad/s - a frequency in Hz is "
+            f"(angular frequency)/(2*pi)")
+
+
+def angles(unit: str | pint.Unit) -> float:
+    """The power of an angle (rad, deg, rev, the rev of rpm, ...) in a unit."""
+    u = parse(unit) if isinstance(unit, str) else unit
+    root = (1.0 * u).to_root_units()  # the registry that made ``u``
+    return float(dict(root.unit_items()).get("radian", 0.0))
+
+
+def angle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
+    """Why converting ``a`` to ``b`` scales a plain number as if it were in radians: an angle
+    that is not in rad (deg, rev) meets a number (pint: 1 -> 57.3 deg). rad and 1 are one
+    (SI), so None for them, and when the units are not compatible at all."""
+    ua = parse(a) if isinstance(a, str) else a
+    ub = parse(b) if isinstance(b, str) else b
+    if ua.dimensionality != ub.dimensionality or angles(ua) == angles(ub):
+        return None
+    factor = float((1.0 * ua).to(ub).magnitude)
+    if math.isclose(factor, 1.0, rel_tol=1e-12):
+        return None
+    return (f"'{_shown(ua)}' and '{_shown(ub)}' differ in angles: pint reads the number as "
+            f"radians and "
+            f"converts it by a factor of {factor:g}")
+
+
+def _shown(unit: pint.Unit) -> str:
+    """A unit as messages show it ("1" when dimensionless)."""
+    return f"{unit:~}" or "1"
