@@ -28,7 +28,7 @@ from typing import Callable, Iterable, Mapping
 import casadi as ca
 import numpy as np
 
-from models import unit_check, units
+from models import checked_builds, units
 from models.errors import InputError
 
 #: Connector kinds: role -> (unit, "flow" or "effort"). Flow variables (speed, current) and
@@ -457,7 +457,7 @@ class BlockBuilder:
         ``unit``, the block computes with ``value``. Not a parameter: it cannot be set."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         sym = ca.SX.sym(name)
         self._constants.append((Variable(name, unit, float(value), description), sym))
@@ -530,8 +530,10 @@ class BlockBuilder:
         """BlockDefinitionError naming the equation whose units do not fit its declaration
         (the checks of YAML equations, :mod:`models.unit_check`): derived parameters,
         derivatives (the state's unit per s), updates and outputs."""
-        if not unit_check.wanted():
+        if not checked_builds.wanted():
             return
+        from models import unit_check  # pint: only for a build not checked before
+
         g = self._groups
         symbols = [(self.t, "s")] + [(sym, v.unit) for group in g.values()
                                      for v, sym in group] + \

@@ -109,6 +109,17 @@ class AnswerCache:
             return remembered
         return decorate
 
+    def recall(self, key: str) -> Any:
+        """The value kept under ``key`` (:meth:`keep`), None when there is none."""
+        known = self._load().get(key)
+        ok = isinstance(known, list) and len(known) == 2 and known[0] == "value"
+        return known[1] if ok else None
+
+    def keep(self, key: str, value: Any) -> None:
+        """Keep ``value`` (JSON) under ``key`` for the next processes."""
+        self._load()
+        self._add(key, ["value", value])
+
     def _add(self, key: str, answer: list) -> None:
         if self.path is None or len(self._answers) >= MAX_ANSWERS:
             return

@@ -26,7 +26,7 @@ import sys
 import traceback
 from typing import Callable, Iterator
 
-from models import unit_check
+from models import checked_builds
 from models.block import Block
 from models.errors import InputError
 
@@ -302,7 +302,9 @@ def create(block: str, level: str | None = None, **options) -> Block:
             f"block '{block}' has no level '{level}'; its levels are: {', '.join(known)}")
     factory = _FACTORIES[block][level]
     where = _ORIGIN[(block, level)]
-    checked_once = unit_check.once((factory, repr(sorted(options.items()))))
+    build = f"{block}/{level}/{sorted(options.items())!r}"
+    checked_once = checked_builds.once((factory, repr(sorted(options.items()))),
+                                       build if where == BUILT_IN else None)
     if where == BUILT_IN:
         with checked_once:
             blk = factory(**options)

@@ -11,11 +11,9 @@ operation of matrices, ...) makes its sub-expression unknown: it is skipped, nev
 """
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import functools
 import math
-from typing import Callable, Hashable, Iterator, Mapping
+from typing import Callable, Mapping
 
 import casadi as ca
 import pint
@@ -48,29 +46,6 @@ _FUNCTIONS: dict[int, tuple[str, rules.Rule]] = {
     ca.OP_EQ: ("a comparison", rules.ratio), ca.OP_NE: ("a comparison", rules.ratio),
     ca.OP_NOT: ("not", rules.sign), ca.OP_AND: ("and", rules.sign),
     ca.OP_OR: ("or", rules.sign)}
-
-
-#: keys of the builds checked in this process (:func:`once`)
-_CHECKED: set[Hashable] = set()
-_SKIP = contextvars.ContextVar("skip_unit_checks", default=False)
-
-
-@contextlib.contextmanager
-def once(key: Hashable) -> Iterator[None]:
-    """Blocks built inside are unit-checked unless a build of the same ``key`` (a block,
-    level and options: the same equations) passed before in this process: the check of a
-    sampled path's 10^4 nodes takes a second, and a run builds its blocks several times."""
-    token = _SKIP.set(key in _CHECKED)
-    try:
-        yield
-    finally:
-        _SKIP.reset(token)
-    _CHECKED.add(key)
-
-
-def wanted() -> bool:
-    """False inside :func:`once` of a key checked before."""
-    return not _SKIP.get()
 
 
 def _pi_power(number: float) -> float:

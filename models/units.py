@@ -7,7 +7,8 @@ module only normalises the spelling and exposes the two questions the rest of th
 Radians are treated as dimensionless (as pint and SI do), so "rad/s" and "1/s" are compatible.
 
 pint is imported only when a question is new: the answers of :func:`validate`,
-:func:`compatible`, :func:`conversion` and :func:`base_exponents` are remembered on disk
+:func:`compatible`, :func:`conversion`, :func:`base_exponents`, :func:`cycle_mismatch` and
+:func:`angle_mismatch` (for strings) are remembered on disk
 (:mod:`models.disk_cache`; a change of this file or of pint starts afresh), and pint's registry
 is built from pint's own cache of its parsed definitions in the same folder.
 """
@@ -131,6 +132,7 @@ def cycles(unit: str | pint.Unit) -> float:
     return float(sum(power for name, power in u._units.items() if name.endswith("hertz")))
 
 
+@_ANSWERS.remember("cycle_mismatch", UnitError)  # strings: remembered; pint units: asked
 def cycle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
     """Why a quantity in ``a`` is not one in ``b`` although pint converts them with a factor
     of 1 or (2 pi)^k off: their powers of Hz differ (Hz vs rad/s or 1/s: a frequency vs an
@@ -152,6 +154,7 @@ def angles(unit: str | pint.Unit) -> float:
     return float(dict(root.unit_items()).get("radian", 0.0))
 
 
+@_ANSWERS.remember("angle_mismatch", UnitError)  # strings: remembered; pint units: asked
 def angle_mismatch(a: str | pint.Unit, b: str | pint.Unit) -> str | None:
     """Why converting ``a`` to ``b`` scales a plain number as if it were in radians: an angle
     that is not in rad (deg, rev) meets a number (pint: 1 -> 57.3 deg). rad and 1 are one

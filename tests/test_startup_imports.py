@@ -125,6 +125,40 @@ def test_a_linearisation_without_root_locus_draws_nothing_and_imports_no_matplot
     assert "matplotlib" not in imported
 
 
+BAD_LIBRARY = """\
+from models import BlockBuilder, register
+
+
+@register("bad_gain", "only", default=True)
+def only():
+    b = BlockBuilder("bad_gain", "only", "an output in m computed from an input in s")
+    u = b.input("u", "s", 0.0, "a duration")
+    b.output("y", "m", u, "a length")
+    return b.build()
+"""
+
+
+def test_a_users_block_is_unit_checked_in_every_process_a_built_in_once(tmp_path):
+    """Built-in blocks' unit checks are remembered on disk (their code is the package's); a
+    user's block is checked again in every process, so its mistake is never forgotten."""
+    (tmp_path / "bad_gain.py").write_text(BAD_LIBRARY)
+    (tmp_path / "bad.yaml").write_text(
+        "name: bad\ndescription: a unit mistake in a user block\nlibraries: [bad_gain.py]\n"
+        "components:\n  g: {block: bad_gain}\n  motor: {block: dc_motor}\n"
+        "experiment: {stop: 0.01, step: 0.001}\n")
+    cache = tmp_path / "cache"
+    for _ in range(2):
+        code, text, _ = smcosim("check", tmp_path / "bad.yaml", cache=cache)
+        assert code == 2 and "output 'y'" in text and "Traceback" not in text, text
+    (tmp_path / "good.yaml").write_text(
+        "name: good\ndescription: the built-in motor alone\n"
+        "components:\n  motor: {block: dc_motor}\nexperiment: {stop: 0.01, step: 0.001}\n")
+    for _ in range(2):
+        code, text, imported = smcosim("check", tmp_path / "good.yaml", cache=cache)
+        assert code == 0, text
+    assert "pint" not in imported  # dc_motor's check passed in the first process
+
+
 def _results(tmp_path: pathlib.Path, name: str, cache: pathlib.Path | str
              ) -> tuple[str, set[str]]:
     """The results.csv of the units scenario run with the unit cache ``cache``, and what

@@ -20,6 +20,7 @@ import pathlib
 
 import casadi as ca
 
+from models import checked_builds
 from models.block import Block, BlockBuilder
 from models.columns import read_table
 from models.errors import InputError
@@ -102,4 +103,6 @@ def stimulus_block(name: str, stim: Stimulus, folder: pathlib.Path | None = None
     in_unit = b.constant("U", stim.unit, 1.0, "the unit of the stimulus's values")
     b.output("y", stim.unit, in_unit * stimulus_expression(stim, b.t / second),
              f"{stim.type} signal")
-    return b.build()
+    build = f"stimulus/{stim.type}/{stim.unit}"  # its numbers are literals: the same check
+    with checked_builds.once(("stimulus", stim.type, stim.unit), build, source=__file__):
+        return b.build()
