@@ -28,7 +28,7 @@ from typing import Callable, Iterable, Mapping
 import casadi as ca
 import numpy as np
 
-from models import unit_check, units
+from models import checked_builds, units
 from models.errors import InputError
 
 #: Connector kinds: role -> (unit, "flow" or "effort"). Flow variables (speed, current) and
@@ -407,7 +407,7 @@ class BlockBuilder:
                  min: float | None, max: float | None, min_exclusive: bool = False) -> ca.SX:
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         sym = ca.SX.sym(name)
         var = Variable(name, unit, float(start), description, min, max,
@@ -436,7 +436,7 @@ class BlockBuilder:
         exported FMUs (a calculatedParameter). ``formula`` is the text shown for it."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         expr = ca.SX(expr)
         known = {v.name for v, _ in self._groups["parameters"] + self._constants} | {
             v.name for v, _, _ in self._derived}
@@ -457,7 +457,7 @@ class BlockBuilder:
         ``unit``, the block computes with ``value``. Not a parameter: it cannot be set."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         sym = ca.SX.sym(name)
         self._constants.append((Variable(name, unit, float(value), description), sym))
@@ -503,7 +503,7 @@ class BlockBuilder:
         """Declare an output ``name = expr``; returns the expression for reuse."""
         if name in self._names:
             raise BlockDefinitionError(f"{self.name}/{self.level}: '{name}' declared twice")
-        units.parse(unit)
+        units.validate(unit)
         self._names.add(name)
         expr = ca.SX(expr)
         self._outputs.append((Variable(name, unit, 0.0, description, min, max), expr))
@@ -530,8 +530,10 @@ class BlockBuilder:
         """BlockDefinitionError naming the equation whose units do not fit its declaration
         (the checks of YAML equations, :mod:`models.unit_check`): derived parameters,
         derivatives (the state's unit per s), updates and outputs."""
-        if not unit_check.wanted():
+        if not checked_builds.wanted():
             return
+        from models import unit_check  # pint: only for a build not checked before
+
         g = self._groups
         symbols = [(self.t, "s")] + [(sym, v.unit) for group in g.values()
                                      for v, sym in group] + \

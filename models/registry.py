@@ -20,14 +20,13 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib
-import importlib.metadata
 import importlib.util
 import pathlib
 import sys
 import traceback
 from typing import Callable, Iterator
 
-from models import unit_check
+from models import checked_builds
 from models.block import Block
 from models.errors import InputError
 
@@ -237,6 +236,8 @@ def _check_library(names: list[str], where: str) -> None:
 
 def _load_packages() -> None:
     """Import the modules installed packages declare in the ``smcosim.blocks`` group."""
+    import importlib.metadata  # ~50 ms: only when a block is not built in
+
     global _PACKAGES_LOADED
     if _PACKAGES_LOADED:
         return
@@ -301,7 +302,9 @@ def create(block: str, level: str | None = None, **options) -> Block:
             f"block '{block}' has no level '{level}'; its levels are: {', '.join(known)}")
     factory = _FACTORIES[block][level]
     where = _ORIGIN[(block, level)]
-    checked_once = unit_check.once((factory, repr(sorted(options.items()))))
+    build = f"{block}/{level}/{sorted(options.items())!r}"
+    checked_once = checked_builds.once((factory, repr(sorted(options.items()))),
+                                       build if where == BUILT_IN else None)
     if where == BUILT_IN:
         with checked_once:
             blk = factory(**options)

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+from typing import TYPE_CHECKING
 
-from models import registry, strict_json
-from models.design.report import THESIS_PLANTS, DesignReport, design_report
 from models.errors import InputError
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.design.workflow import run_design
-from orchestrator.output.outputs import OutputLock
-from orchestrator.scenarios.build import block_options
+
+if TYPE_CHECKING:
+    from models.design.report import DesignReport
 
 HELP = "energy-based SMC design of the scenario's plant: derive, synthesise, verify"
 
@@ -39,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _thesis_report(scenario, folder: pathlib.Path, name: str, out: pathlib.Path | None
                    ) -> DesignReport:
     """The thesis's checks of component ``name`` (a thesis plant)."""
+    from models import registry
+    from models.design.report import design_report
+    from orchestrator.scenarios.build import block_options
+
     comp = scenario.components[name]
     plant = registry.create(comp.block, comp.level, **block_options(comp, folder))
     if comp.block == "tracked_vehicle" and "omega_z" not in plant.names("states"):
@@ -50,6 +53,9 @@ def _thesis_report(scenario, folder: pathlib.Path, name: str, out: pathlib.Path 
 
 def run(args: argparse.Namespace) -> int:
     """Build the report of the scenario's plant."""
+    from models import strict_json
+    from orchestrator.output.outputs import OutputLock
+
     scenario, sources, folder = load_from_args(args)
     out = pathlib.Path(args.out or pathlib.Path("build") / "design" / scenario.name)
     with OutputLock(out, "--out"):  # another command writing there: exit code 2
@@ -62,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace, scenario, sources, folder: pathlib.Path,
             out: pathlib.Path) -> DesignReport:
     """The design report, its files written into ``out``."""
+    from models.design.report import THESIS_PLANTS, DesignReport
+    from orchestrator.design.workflow import run_design
+
     if scenario.design is not None:
         outcome = run_design(scenario, sources, folder, args.scenario, args.overrides, out,
                              verify=not args.no_run)
