@@ -121,7 +121,8 @@ def test_a_linearisation_without_root_locus_draws_nothing_and_imports_no_matplot
     code, text, imported = smcosim("linearize", "scenarios/motor_step.yaml", "--out",
                                    tmp_path / "lin", cache=tmp_path / "cache")
     assert code == 0 and "pole" in text, text
-    assert sorted(p.name for p in (tmp_path / "lin").iterdir()) == ["linearization.json"]
+    assert sorted(p.name for p in (tmp_path / "lin").iterdir()  # and the folder's lock and
+                  if not p.name.startswith(".smcosim")) == ["linearization.json"]  # manifest
     assert "matplotlib" not in imported
 
 
