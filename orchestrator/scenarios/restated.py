@@ -55,20 +55,29 @@ def component_value(ref: Value, system: System) -> float:
     return float(values[name])
 
 
+#: the block and level of the circular reference path (an FMU exported from it names them
+#: as its modelName)
+CIRCLE = "reference_path/circle"
+
+
+def _model_name(spec) -> str:
+    if isinstance(spec, BlockSpec):
+        return f"{spec.block.name}/{spec.block.level}"
+    return getattr(getattr(spec, "model_description", None), "modelName", None) or spec.kind
+
+
 def _circle_paths(system: System) -> list[str]:
-    return [name for name, spec in system.components.items() if isinstance(spec, BlockSpec)
-            and (spec.block.name, spec.block.level) == ("reference_path", "circle")]
+    return [name for name, spec in system.components.items() if _model_name(spec) == CIRCLE]
 
 
 def path_circle(system: System, comp: str) -> tuple[float, float, float]:
-    """(x_c, y_c, R) in m of the circular reference path ``comp`` (its model's R)."""
+    """(x_c, y_c, R) in m of the circular reference path ``comp`` (its model's R): the block,
+    or an FMU exported from it."""
     if comp not in _circle_paths(system):
-        spec = system.component(comp)
-        what = (f"{spec.block.name}/{spec.block.level}" if isinstance(spec, BlockSpec)
-                else spec.kind)
-        raise InputError(f"'{comp}' is {what}, not a circular path (reference_path level "
-                         f"circle); name the circle's component, or give the circle as numbers")
-    return circle_geometry(system.parameters_of(comp)["R"])
+        raise InputError(f"'{comp}' is {_model_name(system.component(comp))}, not a circular "
+                         f"path ({CIRCLE}); name the circle's component, or give the circle "
+                         f"as numbers")
+    return circle_geometry(parameter_values(system, comp)["R"])
 
 
 def metric_circle(metric: Metric, system: System) -> tuple[float, float, float]:
