@@ -9,9 +9,10 @@ Layout of the output folder ``DIR``::
 
 A case that fails keeps what it computed (marked incomplete); the other cases still run, the
 report is written, and :func:`run_scenario` returns False so the CLI exits with code 1. After
-Ctrl-C or SIGTERM no further case runs; the report covers the cases run so far. In every mode a
-case that stopped early leaves ``results.incomplete.*`` with its metadata (empty when it stopped
-before its first row). The run holds the lock of ``DIR`` (:class:`orchestrator.output.outputs.
+Ctrl-C or SIGTERM no further case runs and no plot is drawn (the report and stderr list the
+plots skipped: a stopped command ends within a second); the report covers the cases run so
+far. In every mode a case that stopped early leaves ``results.incomplete.*`` with its metadata
+(empty when it stopped before its first row). The run holds the lock of ``DIR`` (:class:`orchestrator.output.outputs.
 OutputLock`): a second run on the same folder stops with exit code 2 and touches nothing.
 """
 from __future__ import annotations
@@ -21,19 +22,19 @@ import pathlib
 import re
 import sys
 import time
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
 from models import path as path_tables
 from models.errors import InputError, SimulationFailure
-from orchestrator.interrupts import interrupt_of
+from orchestrator.interrupts import check_stop, interrupt_of
 from orchestrator.output import metrics as M
 from orchestrator.scenarios.build import build_system, located, recorded_signals, \
     scenario_warnings, stale_surface_slopes, surface_slope
 from orchestrator.stepping.compiled import CompiledSystem
 from orchestrator.output.plots import draw
-from orchestrator.output.progress import advance_to, simulation_bar
+from orchestrator.output.progress import Forecast, advance_to, count_bar, say, simulation_bar
 from orchestrator.output.outputs import OutputLock
 from orchestrator.output.recording import Recorder
 from orchestrator.output.result import Result
@@ -116,18 +117,17 @@ def _metrics_of(scenario: Scenario, result: Any) -> dict[str, float]:
 
 
 def run_case(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
-             results_dir: pathlib.Path, label: str, progress: bool = True,
-             system: System | None = None, display: str | None = None
-             ) -> tuple[CaseOutcome, Any]:
+             results_dir: pathlib.Path, label: str, system: System | None = None,
+             on_time: Callable[[float], None] | None = None) -> tuple[CaseOutcome, Any]:
     """Build (unless ``system`` is given) and run one case; returns its outcome and result
     (partial on failure). An InputError met only while running names the experiment.
-    ``display`` names the case on its progress bar (default: ``label``)."""
+    ``on_time(t)`` is told the simulated time reached as the case advances (progress)."""
     system = system or build_system(scenario, sources, folder)
     started = time.perf_counter()
     error, result, complete = None, None, True
     try:
         with located(sources, ("experiment",)):
-            result = _run(system, scenario, results_dir, label, progress, display or label)
+            result = _run(system, scenario, results_dir, label, on_time)
     except SimulationFailure as exc:
         error, complete = str(exc), False
         result = getattr(exc, "result", None)
@@ -194,26 +194,21 @@ def coupling_error(system: Any, scenario: Scenario, result: Any) -> dict[str, di
 
 
 def _run(system: System, scenario: Scenario, results_dir: pathlib.Path, label: str,
-         progress: bool, display: str) -> Any:
-    """The case's result by its experiment's mode, written to ``results_dir``/<label>, with a
-    progress bar naming the case in every mode."""
+         on_time: Callable[[float], None] | None) -> Any:
+    """The case's result by its experiment's mode, written to ``results_dir``/<label>,
+    telling ``on_time`` the time reached in every mode."""
     exp = scenario.experiment
-    if exp.mode == "cosim":  # the master draws its own bar (it knows the time reached)
+    output_dir = str(results_dir / slug(label))
+    metadata = {"scenario": scenario.name, "case": label}
+    if exp.mode == "cosim":
         return system.run(exp.stop, **exp.master_options(),
-                          record=recorded_signals(scenario, system),
-                          output_dir=str(results_dir / slug(label)), progress=progress,
-                          metadata={"scenario": scenario.name, "case": label,
-                                    "display": display})
-    with simulation_bar(exp.stop, display, progress) as bar:
-        if exp.mode == "fused":
-            return _run_fused(system, scenario, str(results_dir / slug(label)),
-                              {"scenario": scenario.name, "case": label},
-                              lambda t: advance_to(bar, t))
-        return CompiledSystem(system, exp.step, exp.record_step, jit=exp.jit).simulate(
-            exp.stop, exp.record_step, recorded_signals(scenario, system),
-            output_dir=str(results_dir / slug(label)),
-            metadata={"scenario": scenario.name, "case": label},
-            on_time=lambda t: advance_to(bar, t))
+                          record=recorded_signals(scenario, system), output_dir=output_dir,
+                          progress=False, on_time=on_time, metadata=metadata)
+    if exp.mode == "fused":
+        return _run_fused(system, scenario, output_dir, metadata, on_time)
+    return CompiledSystem(system, exp.step, exp.record_step, jit=exp.jit).simulate(
+        exp.stop, exp.record_step, recorded_signals(scenario, system), output_dir=output_dir,
+        metadata=metadata, on_time=on_time)
 
 
 def _run_fused(system: Any, scenario: Scenario, output_dir: str, metadata: dict,
@@ -278,8 +273,13 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     first; a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
     ``--set`` texts the scenario was loaded with (listed in the report). The run holds the
     lock of ``out`` (:class:`orchestrator.output.outputs.OutputLock`)."""
-    built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
-             for row, col, case in cases(scenario)]
+    planned = cases(scenario)
+    built = []
+    with count_bar(len(planned), f"{scenario.name}: checking", "case", progress) as bar:
+        for row, col, case in planned:  # every case valid before the first one runs
+            built.append((row, col, case, build_system(case, sources, folder)))
+            check_stop()  # CasADi may have swallowed the KeyboardInterrupt of a signal
+            bar.update()
     folders: dict[str, str] = {}
     for row, col, _, _ in built:  # one results folder per case: labels must not collide
         label = " / ".join(p for p in (row, col) if p) or scenario.name
@@ -310,27 +310,21 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
 def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                out: pathlib.Path, progress: bool, built: list, warnings: list[str],
                units: dict[str, str], overrides: list[str] | None) -> bool:
-    """The cases, plots and report of :func:`run_scenario` (under the folder's lock)."""
-    outcomes: list[CaseOutcome] = []
-    results: dict[tuple[str, str], Any] = {}
+    """The cases, plots and report of :func:`run_scenario` (under the folder's lock). After a
+    stop (Ctrl-C, SIGTERM) no further case runs and no further plot is drawn: the report
+    lists the plots skipped; a stop while drawing is raised again once the report is
+    written."""
     stale = clear_previous_run(out)
     if stale:
         print(f"note: {out}: removed {stale} case folder(s) of an earlier run", file=sys.stderr)
-    for k, (row, col, case, system) in enumerate(built, 1):
-        label = " / ".join(p for p in (row, col) if p) or scenario.name
-        display = f"case {k}/{len(built)} {label}" if len(built) > 1 else label
-        outcome, result = run_case(case, sources, folder, out / "results", label, progress,
-                                   system, display)
-        outcome.row, outcome.column = (row, col) if scenario.matrix else (scenario.name, "")
-        outcomes.append(outcome)
-        if result is not None:
-            results[row, col] = result
-        if not outcome.complete:  # say why on stderr at once (the report says it too)
-            print(f"simulation failed: case '{label}': {outcome.error}", file=sys.stderr)
-        if not outcome.complete and (outcome.error or "").startswith(INTERRUPTED):
-            break  # Ctrl-C / SIGTERM: report what ran, run no further case
-    plots = _draw_plots(scenario, results, out / "plots",
-                        {(row, col): system for row, col, _, system in built})
+    outcomes, results = _simulate_cases(scenario, sources, folder, out, progress, built)
+    stopped = bool(outcomes) and _interrupted(outcomes[-1])
+    figures = _draw_plots(scenario, results, out / "plots",
+                          {(row, col): system for row, col, _, system in built}, stopped,
+                          progress)
+    if figures.skipped:
+        say(f"note: plots skipped because the run was stopped: {', '.join(figures.skipped)} "
+            f"(run again to draw them)")
     expectations = evaluate_expectations(scenario, outcomes)
     metadata = {"scenario": scenario.name, "cases": len(outcomes), "cases_planned": len(built),
                 "wall_time_s": sum(o.wall_time for o in outcomes),
@@ -338,8 +332,51 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
                 "expectations_total": len(expectations)} | _stepping(results)
     provenance = Provenance(files=sources.files(), overrides=list(overrides or []),
                             warnings=warnings, units=units)
-    write_report(out, scenario, outcomes, expectations, plots, metadata, provenance)
+    write_report(out, scenario, outcomes, expectations, figures.drawn, metadata, provenance,
+                 figures.skipped)
+    if figures.stop is not None:
+        raise figures.stop
     return all(o.complete for o in outcomes)
+
+
+def _interrupted(outcome: CaseOutcome) -> bool:
+    """Whether a case ended by Ctrl-C / SIGTERM."""
+    return not outcome.complete and (outcome.error or "").startswith(INTERRUPTED)
+
+
+def _simulate_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
+                    out: pathlib.Path, progress: bool, built: list
+                    ) -> tuple[list[CaseOutcome], dict[tuple[str, str], Any]]:
+    """Run the built cases one after the other under one bar over their summed stop times
+    (the ETA of the whole run), until the last or a stop; their outcomes and results. A run
+    that will take long says so from its first seconds (:class:`Forecast`)."""
+    outcomes: list[CaseOutcome] = []
+    results: dict[tuple[str, str], Any] = {}
+    total = sum(case.experiment.stop for _, _, case, _ in built)
+    forecast = Forecast(f"run {scenario.name}", f"{len(built)} case(s), {total:g} s simulated")
+    done = 0.0  # simulated seconds of the cases finished
+    with simulation_bar(total, scenario.name, progress) as bar:
+        for k, (row, col, case, system) in enumerate(built, 1):
+            label = " / ".join(p for p in (row, col) if p) or scenario.name
+            bar.set_description_str(f"case {k}/{len(built)} {label}" if len(built) > 1
+                                    else label, refresh=False)
+
+            def reached(t: float, before: float = done) -> None:
+                advance_to(bar, before + t)
+                forecast.update(before + t, total - before - t)
+            outcome, result = run_case(case, sources, folder, out / "results", label, system,
+                                       reached)
+            done += case.experiment.stop
+            outcome.row, outcome.column = (row, col) if scenario.matrix else (scenario.name, "")
+            outcomes.append(outcome)
+            if result is not None:
+                results[row, col] = result
+            if not outcome.complete:  # say why on stderr at once (the report says it too)
+                say(f"simulation failed: case '{label}': {outcome.error}")
+            if _interrupted(outcome):
+                break  # Ctrl-C / SIGTERM: report what ran, run no further case
+            advance_to(bar, done)  # a case that failed or ended early
+    return outcomes, results
 
 
 def clear_previous_run(out: pathlib.Path) -> int:
@@ -400,23 +437,43 @@ def _stale_slopes(scenario: Scenario, base: Scenario, folder: pathlib.Path,
         return []
 
 
+class Figures(NamedTuple):
+    """The plots of a run: the files drawn, the names skipped after a stop and the stop met
+    while drawing (None when the run was stopped before, or not at all)."""
+
+    drawn: list[pathlib.Path]
+    skipped: list[str]
+    stop: KeyboardInterrupt | None
+
+
 def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
-                folder: pathlib.Path, systems: dict[tuple[str, str], System]
-                ) -> list[pathlib.Path]:
+                folder: pathlib.Path, systems: dict[tuple[str, str], System], stopped: bool,
+                progress: bool) -> Figures:
     """One figure per plot and matrix column, the column's rows overlaid; a surface slope that
-    names a parameter is drawn once per distinct value of the cases' models."""
+    names a parameter is drawn once per distinct value of the cases' models. None is drawn
+    once the run is ``stopped`` or a stop arrives while drawing: those are skipped."""
     columns = list(dict.fromkeys(col for _, col in results))
-    drawn = []
-    for col in columns:
-        overlay = {(row or scenario.name): res for (row, c), res in results.items() if c == col}
-        for plot in scenario.plots:
+    planned = [(col, plot) for col in columns for plot in scenario.plots]
+    drawn, skipped, stop = [], [], None
+    with count_bar(len(planned), f"{scenario.name}: plots", "plot",
+                   progress and not stopped) as bar:
+        for col, plot in planned:
             name = plot.name if len(columns) == 1 else f"{plot.name}_{slug(col)}"
-            spec = plot.model_copy(update={"name": name,
-                                           "title": f"{plot.title} {col}".strip()})
-            slopes = sorted({surface_slope(plot, systems[row, c]) for row, c in results
-                             if c == col} - {None})
+            if stopped or stop is not None:
+                skipped.append(name)
+                continue
             try:
+                overlay = {(row or scenario.name): res for (row, c), res in results.items()
+                           if c == col}
+                spec = plot.model_copy(update={"name": name,
+                                               "title": f"{plot.title} {col}".strip()})
+                slopes = sorted({surface_slope(plot, systems[row, c]) for row, c in results
+                                 if c == col} - {None})
                 drawn.append(draw(spec, overlay, folder, _reference(scenario, plot), slopes))
+                bar.update()
             except KeyError:
-                continue  # a signal missing from a failed case's partial result
-    return drawn
+                pass  # a signal missing from a failed case's partial result
+            except KeyboardInterrupt as exc:  # Ctrl-C while drawing: the report still comes
+                stop = exc
+                skipped.append(name)
+    return Figures(drawn, skipped, stop)

@@ -22,9 +22,10 @@ failed point is recorded with its message and the sweep goes on (``retry_failed`
 
 Safety: a sweep holds the lock of ``DIR`` (:class:`orchestrator.output.outputs.OutputLock`; a second
 sweep on it stops with exit code 2); it has at most :data:`MAX_POINTS` points (checked before
-any work), generated lazily; every grid value is validated on its own before the first point
-runs (an invalid one is an InputError naming key and value; random draws that give an invalid
-scenario become failed points). Ctrl-C / SIGTERM stops the sweep at once (local workers are
+any work), generated lazily; a bounded sample of each key's grid values (its first, smallest
+and largest number and its first words, :func:`checked_values`) is validated on its own
+before the first point runs (an invalid one is an InputError naming key and value; any other
+invalid value and random draws that give an invalid scenario become failed points). Ctrl-C / SIGTERM stops the sweep at once (local workers are
 terminated, they ignore SIGINT themselves): finished points stay recorded, the table of them is
 written as ``table.incomplete.csv`` and :class:`SweepInterrupted` is raised; the
 same sweep run again resumes.
@@ -273,13 +274,28 @@ def _points(scenario: Scenario, folder: pathlib.Path,
         yield Point(i, point_id(data, folder), overrides, data)
 
 
+#: most non-numeric values of one grid key checked before the first point runs
+CHECKED_WORDS = 20
+
+
+def checked_values(values: Sequence[Any]) -> list[Any]:
+    """The grid values of one key checked before the sweep starts, a bounded sample: the
+    first, smallest and largest number (a physical range is an interval: its ends find a
+    value outside it) and the first :data:`CHECKED_WORDS` other values."""
+    numbers = [v for v in values if _numeric([v])]
+    words = [v for v in values if not _numeric([v])][:CHECKED_WORDS]
+    ends = [numbers[0], min(numbers), max(numbers)] if numbers else []
+    return list(dict.fromkeys(ends)) + words
+
+
 def check_grid_values(scenario: Scenario, spec: SweepSpec,
                       folder: pathlib.Path | None = None) -> None:
     """InputError naming the key and value of the first grid value that gives an invalid
-    scenario on its own (checked value by value, before the sweep starts; a component's
-    value also by building the first case, which checks its physical range)."""
+    scenario on its own, among the :func:`checked_values` of each key (checked before the
+    sweep starts; a component's value also by building the first case, which checks its
+    physical range). Any other invalid value fails its points, with its message."""
     for key, values in spec.grid.items():
-        for value in values:
+        for value in checked_values(values):
             try:
                 case = apply_overrides(scenario, {key: value})
                 if key.startswith("components."):
@@ -333,8 +349,7 @@ def run_point(task: dict) -> dict:
             results = pathlib.Path(task.get("results_dir") or tmp)
             for row, col, case in cases(scenario):
                 label = _case_label(row, col) or scenario.name
-                outcome, _ = run_case(case, sources, folder, results, label,
-                                      progress=False)
+                outcome, _ = run_case(case, sources, folder, results, label)
                 if not outcome.complete and (outcome.error or "").startswith(INTERRUPTED):
                     stop = re.search(r"\bby (SIG[A-Z]+)", outcome.error)
                     raise KeyboardInterrupt(stop[1] if stop else "SIGINT")  # not a result
@@ -619,6 +634,7 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
               keep_results: bool = False, plots: bool = True,
               on_point: Callable[[dict], None] | None = None,
               on_total: Callable[[int], None] | None = None,
+              on_reused: Callable[[dict], None] | None = None,
               files: Sequence[str] = ()) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``; see the module docstring.
 
@@ -626,7 +642,8 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
     recorded (progress display); a KeyboardInterrupt it raises interrupts the sweep like
     Ctrl-C (:class:`SweepInterrupted`), and what was recorded stays. ``on_total(n)`` is told
     the number of points before the first runs (points recorded earlier included: the grid
-    is generated lazily). ``files``: the scenario's files (:meth:`SourceMap.files`), named
+    is generated lazily), ``on_reused(record)`` about each point an earlier run recorded, as
+    the sweep comes to it. ``files``: the scenario's files (:meth:`SourceMap.files`), named
     with the line by the points' errors.
     """
     if workers < 1:
@@ -639,7 +656,7 @@ def run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: pa
             return _run_sweep(scenario, pathlib.Path(folder).resolve(), spec,
                               pathlib.Path(out), workers, scheduler, retry_failed,
                               keep_results, plots, on_point, scratch, on_total,
-                              list(files))
+                              on_reused, list(files))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
@@ -648,7 +665,7 @@ def _run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: p
                workers: int, scheduler: Any, retry_failed: bool, keep_results: bool,
                plots: bool, on_point: Callable[[dict], None] | None,
                scratch: str, on_total: Callable[[int], None] | None,
-               files: list[str]) -> SweepOutcome:
+               on_reused: Callable[[dict], None] | None, files: list[str]) -> SweepOutcome:
     """:func:`run_sweep` under the lock of ``out``."""
     points_dir = out / "points"
     points_dir.mkdir(parents=True, exist_ok=True)
@@ -672,6 +689,8 @@ def _run_sweep(scenario: Scenario, folder: pathlib.Path, spec: SweepSpec, out: p
             if rec is not None and not (retry_failed and rec.get("status") == "failed"):
                 records[p.id] = rec
                 counts["reused"] += 1
+                if on_reused is not None:
+                    on_reused(rec)
             elif p.scenario is None:
                 counts["invalid"] += 1
                 records[p.id] = {"id": p.id, "index": p.index, "overrides": p.overrides,

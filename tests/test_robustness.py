@@ -26,6 +26,7 @@ import io
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -40,6 +41,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from models.motor import TABLE_4_1
+from orchestrator import sweep as S
 from orchestrator.cli import main
 from orchestrator.interrupts import STOP
 from orchestrator.output.outputs import LOCK_NAME, OutputLock
@@ -111,7 +113,7 @@ def finish(proc: subprocess.Popen, timeout: float = 300) -> tuple[int, str]:
         if proc.poll() is None:  # never leave a run behind
             proc.kill()
             proc.communicate()
-    return proc.returncode, out + err
+    return proc.returncode, (out or "") + (err or "")  # None: not piped
 
 
 def wait_for(condition, proc: subprocess.Popen, timeout: float = 180) -> None:
@@ -350,6 +352,108 @@ def test_interrupted_sweep_keeps_finished_points_and_resumes(tmp_path, workers, 
     assert all((out / "points" / f"{p}.json").read_text() == r for p, r in records.items())
     assert not (out / "table.incomplete.csv").exists()
     assert len((out / "table.csv").read_text().splitlines()) == 13
+
+
+def _matrix_with_plots(folder: pathlib.Path) -> pathlib.Path:
+    """The motor as a matrix of two cases, a short one and one long enough to be stopped,
+    with two plots (drawn per column: four figures)."""
+    data = json.loads(json.dumps(MOTOR)) | {"name": "mx", "plots": [
+        {"name": "angle", "y": ["motor.flange.phi"]}, {"name": "speed", "y": ["motor.flange.w"]}]}
+    data["experiment"] |= {"mode": "compiled"}
+    data["matrix"] = {"rows": {"smc": {}}, "columns": {"short": {"experiment.stop": 0.5},
+                                                      "long": {"experiment.stop": 1e4}}}
+    path = folder / "mx.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_a_stopped_matrix_run_keeps_its_files_and_lists_the_plots_it_skipped(tmp_path):
+    """Issue 21: Ctrl-C on a matrix run drew every plot of the finished cases first (6-11 s)
+    before it ended. A stopped run draws none; the report and stderr name each one skipped."""
+    out = tmp_path / "out"
+    proc = start(["run", _matrix_with_plots(tmp_path), "-o", out, "--quiet"], tmp_path)
+    wait_for(_results_part_written(out / "results" / "smc_long"), proc)
+    code, text, _ = interrupt(proc, signal.SIGINT)
+    assert code == 1 and "Traceback" not in text, text
+    skipped = "angle_short, speed_short, angle_long, speed_long"  # plots x columns, in order
+    assert f"plots skipped because the run was stopped: {skipped}" in text, text
+    assert f"Plots skipped because the run was stopped: {skipped}" in \
+        (out / "report.md").read_text()
+    assert json.loads((out / "metrics.json").read_text())["plots_skipped"] == skipped.split(", ")
+    assert not list(out.rglob("*.png"))
+    complete, rows = check_case(out / "results" / "smc_short")
+    assert complete and len(rows) == 501  # 0.5 s every 1 ms
+    complete, rows = check_case(out / "results" / "smc_long")
+    assert not complete and len(rows) > 0 and not parts(out)
+
+
+def test_a_stop_while_plots_are_drawn_still_writes_the_report_and_lists_the_rest(
+        tmp_path, monkeypatch):
+    """A signal during the plots of a finished run (here: raised by the second figure, as the
+    handler would) skips the others, writes the report and exits 1 as interrupted."""
+    import orchestrator.runner as runner
+    drawn = []
+
+    def draw(spec, *args, **kwargs):
+        if drawn:
+            raise KeyboardInterrupt("SIGINT")
+        drawn.append(spec.name)
+        return real(spec, *args, **kwargs)
+    real = runner.draw
+    monkeypatch.setattr(runner, "draw", draw)
+    path = _matrix_with_plots(tmp_path)
+    code, text = cli("run", path, "-o", tmp_path / "out", "--quiet", "--set",
+                     "matrix.columns.long.experiment.stop=0.5")
+    assert code == 1 and "interrupted by SIGINT" in text, text
+    assert drawn == ["angle_short"] and (tmp_path / "out" / "plots" / "angle_short.png").exists()
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Plots skipped because the run was stopped: speed_short, angle_long, speed_long" \
+        in report and "INCOMPLETE" not in report
+
+
+def _start_logged(argv: list, cwd: pathlib.Path) -> tuple[subprocess.Popen, pathlib.Path]:
+    """The CLI in a process of its own, its stderr in a file (read while it runs)."""
+    log = cwd / "stderr.txt"
+    env = os.environ | {"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    with open(log, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *map(str, argv)],
+                                cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=err)
+    return proc, log
+
+
+def test_a_sweep_of_hours_says_so_from_its_first_points_and_checks_its_grid_lazily(tmp_path):
+    """Issue 21: a 3000-value grid was checked value by value (a model built each) for 38 s
+    before the first point, and nothing said the sweep would take hours. Checked now: each
+    key's first, smallest and largest number; any other invalid value (here .nan, the
+    second) fails its point with its message."""
+    path = write_scenario(tmp_path, stop=100.0)  # about a second a point: hours for 3000
+    values = [1e-4 * (1 + k / 3000) for k in range(3000)]
+    values[1] = ".nan"
+    grid = "components.motor.parameters.J=" + ",".join(map(str, values))
+    out = tmp_path / "sweep"
+    proc, log = _start_logged(["sweep", path, "--grid", grid, "-o", out, "--quiet"], tmp_path)
+    wait_for(lambda: "note: sweep m will take about" in log.read_text(), proc)
+    code, _, _ = interrupt(proc, signal.SIGINT)
+    text = log.read_text()
+    assert code == 1 and "(3000 points, 1 worker(s)); Ctrl-C stops it" in text, text
+    assert re.search(r"will take about [0-9.]+ (min|h|days) more", text), text
+    records = [json.loads(p.read_text()) for p in (out / "points").glob("*.json")]
+    nan = [r for r in records if r["index"] == 1]
+    assert nan and nan[0]["status"] == "failed", records
+    assert "'components.motor.parameters.J': Input should be a finite number" in \
+        nan[0]["error"], nan
+    assert S.checked_values([5, 3.5, 9, "a", 7]) == [5, 3.5, 9, "a"]
+
+
+def test_a_run_of_hours_says_so_from_its_first_seconds(tmp_path):
+    path = write_scenario(tmp_path, mode="compiled", stop=1e7, record_step=10.0)
+    out = tmp_path / "out"
+    proc, log = _start_logged(["run", path, "-o", out, "--quiet"], tmp_path)
+    wait_for(lambda: "note: run m will take about" in log.read_text(), proc)
+    code, _, _ = interrupt(proc, signal.SIGINT)
+    text = log.read_text()
+    assert code == 1 and "(1 case(s), 1e+07 s simulated); Ctrl-C stops it" in text, text
+    assert re.search(r"will take about [0-9.]+ (h|days) more", text), text
 
 
 def test_design_and_export_end_within_2_s_on_a_signal(tmp_path):

@@ -275,7 +275,9 @@ def test_progress_names_the_case_with_eta_in_every_mode_and_quiet_hides_it(tmp_p
     text = pty_run(["run", str(path), "-o", str(tmp_path / "o")], env)
     for k, mode in enumerate(("compiled", "cosim", "fused"), 1):
         assert f"case {k}/3 run / {mode}:" in text, text[-2000:]
-    assert "ETA" in text and "s simulated" in text
+    assert "ETA" in text and "/0.9 s simulated" in text  # one bar over the 3 x 0.3 s of the run
+    assert "ux_motor: checking:" in text and "/3 cases" in text  # before the first case runs
+    assert "ux_motor: plots:" in text and "/3 plots" in text  # one figure per column
     quiet = pty_run(["run", str(path), "-o", str(tmp_path / "q"), "--quiet"], env)
     assert "ETA" not in quiet and "report:" in quiet
     assert main(["run", str(path), "-o", str(tmp_path / "p")]) == 0  # stderr: not a tty

@@ -7,7 +7,7 @@ import pathlib
 import sys
 
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.output.progress import count_bar, count_bar_format
+from orchestrator.output.progress import Forecast, count_bar, count_bar_format
 from orchestrator.sweep import SweepSpec, run_sweep
 
 HELP = "sweep scenario values over a grid / random samples, in parallel or on Dask; resumable"
@@ -42,16 +42,27 @@ def run(args: argparse.Namespace) -> int:
     spec = SweepSpec.from_texts(args.grid, args.random, args.samples, args.seed)
     out = pathlib.Path(args.output or pathlib.Path("results") / f"{scenario.name}_sweep")
     bar = count_bar(None, f"sweep {scenario.name}", "point", not args.quiet)
+    forecast = Forecast(f"sweep {scenario.name}",
+                        f"{spec.count()} points, {args.workers} worker(s)")
+    ran = 0  # points finished by this sweep (the bar counts those of earlier runs too)
 
     def total(n: int) -> None:
         bar.bar_format = count_bar_format("point")  # before reset: its refresh shows it
         bar.reset(total=n)
+        forecast.update(0, n)
+
+    def finished(_: dict) -> None:
+        nonlocal ran
+        ran += 1
+        bar.update()
+        forecast.update(ran, spec.count() - bar.n)
 
     with bar:
         outcome = run_sweep(scenario, folder, spec, out, workers=args.workers,
                             scheduler=args.scheduler, retry_failed=args.retry_failed,
-                            keep_results=args.keep_results, on_point=lambda _: bar.update(),
-                            on_total=total, files=sources.files())
+                            keep_results=args.keep_results, on_point=finished,
+                            on_total=total, on_reused=lambda _: bar.update(),
+                            files=sources.files())
     print(f"sweep: {outcome.ran} point(s) run, {outcome.reused} reused, {outcome.failed} "
           f"failed; table: {out / 'table.csv'}", file=sys.stderr)
     return 0 if outcome.complete else 1

@@ -14,6 +14,7 @@ import os
 import pathlib
 import re
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import yaml
 
@@ -282,10 +283,11 @@ def discussion(scenario: Scenario, outcomes: list[CaseOutcome]) -> list[str]:
 
 def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOutcome],
                  expectations: list[ExpectationResult], plots: list[pathlib.Path],
-                 metadata: dict, provenance: Provenance | None = None
-                 ) -> tuple[pathlib.Path, pathlib.Path]:
+                 metadata: dict, provenance: Provenance | None = None,
+                 skipped_plots: Sequence[str] = ()) -> tuple[pathlib.Path, pathlib.Path]:
     """Write DIR/metrics.json, DIR/metrics.csv, DIR/scenario.effective.yaml and DIR/report.md
-    (atomically); return the paths of metrics.json and report.md."""
+    (atomically); return the paths of metrics.json and report.md. ``skipped_plots``: the
+    plots not drawn because the run was stopped (listed in both)."""
     folder.mkdir(parents=True, exist_ok=True)
     provenance = provenance or Provenance()
     units = provenance.units
@@ -302,6 +304,7 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
         "expectations": [{"metric": r.expectation.metric, "case": r.case, "value": r.value,
                           "passed": r.passed, "reason": r.reason,
                           "thesis": r.expectation.thesis} for r in expectations],
+        "plots_skipped": list(skipped_plots),
     }
     if scenario.matrix is not None:
         data["thesis_table"] = scenario.matrix.thesis
@@ -340,9 +343,12 @@ def write_report(folder: pathlib.Path, scenario: Scenario, outcomes: list[CaseOu
     if notes:
         lines += ["## Differences from the thesis and discussion", ""]
         lines += [f"- {n}" for n in notes] + [""]
-    if plots:
+    if plots or skipped_plots:
         lines += ["## Figures", ""]
         lines += [f"![{p.stem}]({os.path.relpath(p, folder)})" for p in plots] + [""]
+    if skipped_plots:
+        lines += [f"Plots skipped because the run was stopped: {', '.join(skipped_plots)} "
+                  f"(run again to draw them).", ""]
     coupled = [o for o in outcomes if o.coupling]
     if coupled:
         lines += ["## Coupling error against the monolithic (fused) reference", "",

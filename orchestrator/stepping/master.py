@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time as wallclock
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -419,7 +419,8 @@ def run(system, stop_time: float, *, step: float | None = None,
         record_interval: float | None = None, output_dir: str | None = None,
         loop_solver: str | None = "fixed_point", loop_tolerance: float = LOOP_TOLERANCE,
         loop_max_iterations: int = LOOP_MAX_ITERATIONS, progress: bool | None = None,
-        metadata: dict[str, Any] | None = None, fast: bool | None = None) -> Result:
+        metadata: dict[str, Any] | None = None, fast: bool | None = None,
+        on_time: Callable[[float], None] | None = None) -> Result:
     """Co-simulate ``system`` from 0 to ``stop_time`` s and return the recorded :class:`Result`.
 
     ``step`` is the communication step of components that give none; ``record`` the signals
@@ -428,6 +429,8 @@ def run(system, stop_time: float, *, step: float | None = None,
     exchange: ``Result.strings``, ``results.strings.csv``); ``output_dir`` also writes CSV,
     binary and metadata files (:mod:`orchestrator.output.recording`). A failure raises :class:`SimulationFailure` whose
     ``result`` attribute holds the steps computed before it (files marked incomplete).
+    ``progress`` draws a bar of its own (None: on a terminal only); ``on_time(t)`` is told
+    the time reached as it advances (the runner's bar over all cases).
 
     ``fast`` selects the stepping path: None (default) the native C loop of
     :mod:`orchestrator.stepping.fastloop` when every component is native (FMI 1.0/2.0/3.0 CS FMUs
@@ -457,8 +460,13 @@ def run(system, stop_time: float, *, step: float | None = None,
                         strings=texts)
     held: dict[str, str] = {}  # recorded String names -> text at the last exchange
     try:  # from here on the recorder is closed whatever happens
-        bar = simulation_bar(round(stop_time, 12),
-                             str(meta.get("display", meta.get("case", system.name))), progress)
+        bar = simulation_bar(round(stop_time, 12), str(meta.get("case", system.name)),
+                             progress)
+
+        def reached(t: float) -> None:
+            advance_to(bar, t)
+            if on_time is not None:
+                on_time(t)
         ex.load()
         ex.check_loops()
         for name, u in _model_exchange_start_inputs(ex).items():
@@ -473,7 +481,7 @@ def run(system, stop_time: float, *, step: float | None = None,
             check_stop()
             finished = _run_chunk(loop, recorder)
             tick = loop.tick
-            advance_to(bar, tb.seconds(tick))
+            reached(tb.seconds(tick))
         for name, last in (loop.stopped if loop is not None else {}).items():
             ex.comps[name].check_stopped(last)
         end = plan_.stop  # earlier when a component ends the simulation by itself
@@ -485,7 +493,7 @@ def run(system, stop_time: float, *, step: float | None = None,
                 recorder.write(tb.seconds(tick), ex.sample(sig, tick))
                 if texts:
                     recorder.write_strings(tb.seconds(tick), [held[n] for n in texts])
-                advance_to(bar, tb.seconds(tick))
+                reached(tb.seconds(tick))
             if tick >= end:
                 break
             ex.step(tick)
