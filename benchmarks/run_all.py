@@ -11,7 +11,8 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from benchmarks import export, fmu_chain, native_paths, sweep, tagv_circle  # noqa: E402
+from benchmarks import export, fmu_chain, native_paths, sweep, tagv_circle, \
+    user_waits  # noqa: E402
 from benchmarks.common import machine  # noqa: E402
 from models import strict_json  # noqa: E402
 from models.errors import InputError  # noqa: E402
@@ -84,6 +85,9 @@ def markdown(results: dict) -> str:
         lines += _sweep(s)
     lines += _export(results["export"])
     lines += _native_paths(results["native_paths"])
+    waits = results["user_waits"]
+    lines += ["## 6. What a user waits for", "", f"Not measured: {waits['error']}", ""] \
+        if "error" in waits else user_waits.lines(waits)
     return "\n".join(lines) + "\n"
 
 
@@ -125,7 +129,8 @@ def _export(e: dict) -> list[str]:
 def main() -> None:
     results = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
     for name, module in (("fmu_chain", fmu_chain), ("tagv_circle", tagv_circle),
-                         ("native_paths", native_paths), ("sweep", sweep), ("export", export)):
+                         ("native_paths", native_paths), ("sweep", sweep), ("export", export),
+                         ("user_waits", user_waits)):
         started = time.perf_counter()
         try:
             results[name] = module.run()
@@ -143,6 +148,8 @@ def main() -> None:
           f"{t['realtime_factor_cosim_mixed']:.0f}, FMUs {t['realtime_factor_fmu']:.0f}")
     speedup = results["sweep"].get("speedup_2_workers", float("nan"))
     print(f"sweep: 2 workers speed-up {speedup:.2f}")
+    if "error" not in results["user_waits"]:
+        print(user_waits.summary(results["user_waits"]))
     strict_json.write_json(HERE / "results.json", results)
     (HERE / "results.md").write_text(markdown(results))
 

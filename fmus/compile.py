@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 
 from models.errors import InputError
@@ -74,6 +75,11 @@ def compile_shared_library(sources: list[pathlib.Path], include_dirs: list[pathl
     return output
 
 
+#: compilers :func:`run_compiler` runs now, in any thread (see :func:`kill_compilers`)
+_RUNNING: set[subprocess.Popen] = set()
+_RUNNING_LOCK = threading.Lock()
+
+
 def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
     """Run a compiler command, output captured. Interrupted (Ctrl-C, SIGTERM), it leaves
     nothing behind: the compiler runs in a process group of its own, killed as a whole (gcc's
@@ -83,12 +89,27 @@ def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
         proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, env=os.environ | {"TMPDIR": scratch},
                                 start_new_session=True)
+        with _RUNNING_LOCK:
+            _RUNNING.add(proc)
         try:
             out, err = proc.communicate()
         except BaseException:
             _kill_group(proc)
             raise
+        finally:
+            with _RUNNING_LOCK:
+                _RUNNING.discard(proc)
     return subprocess.CompletedProcess(command, proc.returncode, out, err)
+
+
+def kill_compilers() -> None:
+    """Kill every compiler running now with its process group: a stop (Ctrl-C) reaches the
+    main thread only, not the worker threads that wait for their compilers (their compile
+    then fails; the caller is stopping anyway)."""
+    with _RUNNING_LOCK:
+        running = list(_RUNNING)
+    for proc in running:
+        _kill_group(proc)
 
 
 def _kill_group(proc: subprocess.Popen, wait_s: float = 1.0) -> None:

@@ -12,8 +12,9 @@ report is written, and :func:`run_scenario` returns False so the CLI exits with 
 Ctrl-C or SIGTERM no further case runs and no plot is drawn (the report and stderr list the
 plots skipped: a stopped command ends within a second); the report covers the cases run so
 far. In every mode a case that stopped early leaves ``results.incomplete.*`` with its metadata
-(empty when it stopped before its first row). The run holds the lock of ``DIR`` (:class:`orchestrator.output.outputs.
-OutputLock`): a second run on the same folder stops with exit code 2 and touches nothing.
+(empty when it stopped before its first row). The run holds the lock of ``DIR``
+(:class:`orchestrator.output.outputs.OutputLock`): a second run on the same folder stops with
+exit code 2 and touches nothing.
 """
 from __future__ import annotations
 
@@ -318,16 +319,19 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     if stale:
         print(f"note: {out}: removed {stale} case folder(s) of an earlier run", file=sys.stderr)
     outcomes, results = _simulate_cases(scenario, sources, folder, out, progress, built)
-    stopped = bool(outcomes) and _interrupted(outcomes[-1])
+    stopped = bool(outcomes) and was_interrupted(outcomes[-1])
+    drawing = time.perf_counter()
     figures = _draw_plots(scenario, results, out / "plots",
                           {(row, col): system for row, col, _, system in built}, stopped,
                           progress)
+    drawn_in = time.perf_counter() - drawing
     if figures.skipped:
         say(f"note: plots skipped because the run was stopped: {', '.join(figures.skipped)} "
             f"(run again to draw them)")
     expectations = evaluate_expectations(scenario, outcomes)
     metadata = {"scenario": scenario.name, "cases": len(outcomes), "cases_planned": len(built),
                 "wall_time_s": sum(o.wall_time for o in outcomes),
+                "plots_drawn": len(figures.drawn), "plots_wall_time_s": drawn_in,
                 "expectations_passed": sum(r.passed for r in expectations),
                 "expectations_total": len(expectations)} | _stepping(results)
     provenance = Provenance(files=sources.files(), overrides=list(overrides or []),
@@ -339,8 +343,8 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     return all(o.complete for o in outcomes)
 
 
-def _interrupted(outcome: CaseOutcome) -> bool:
-    """Whether a case ended by Ctrl-C / SIGTERM."""
+def was_interrupted(outcome: CaseOutcome) -> bool:
+    """Whether a case ended by Ctrl-C / SIGTERM (:data:`INTERRUPTED`)."""
     return not outcome.complete and (outcome.error or "").startswith(INTERRUPTED)
 
 
@@ -373,7 +377,7 @@ def _simulate_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
                 results[row, col] = result
             if not outcome.complete:  # say why on stderr at once (the report says it too)
                 say(f"simulation failed: case '{label}': {outcome.error}")
-            if _interrupted(outcome):
+            if was_interrupted(outcome):
                 break  # Ctrl-C / SIGTERM: report what ran, run no further case
             advance_to(bar, done)  # a case that failed or ended early
     return outcomes, results

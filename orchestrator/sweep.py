@@ -66,7 +66,7 @@ from orchestrator.stepping.components import BlockSpec
 from orchestrator.output.formats import column_label
 from orchestrator.stepping.master import Interrupted
 from orchestrator.output.outputs import OutputLock, temporary_name
-from orchestrator.runner import INTERRUPTED, metric_units, run_case, slug
+from orchestrator.runner import metric_units, run_case, slug, was_interrupted
 from orchestrator.scenarios.schema import Scenario, SourceMap, apply_overrides, cases, parse_scalar
 from orchestrator.system import System
 
@@ -350,7 +350,7 @@ def run_point(task: dict) -> dict:
             for row, col, case in cases(scenario):
                 label = _case_label(row, col) or scenario.name
                 outcome, _ = run_case(case, sources, folder, results, label)
-                if not outcome.complete and (outcome.error or "").startswith(INTERRUPTED):
+                if was_interrupted(outcome):
                     stop = re.search(r"\bby (SIG[A-Z]+)", outcome.error)
                     raise KeyboardInterrupt(stop[1] if stop else "SIGINT")  # not a result
                 metrics = outcome.metrics if outcome.complete else \

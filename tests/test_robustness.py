@@ -456,6 +456,24 @@ def test_a_run_of_hours_says_so_from_its_first_seconds(tmp_path):
     assert re.search(r"will take about [0-9.]+ (h|days) more", text), text
 
 
+def test_a_stop_while_native_blocks_compile_kills_the_compilers(tmp_path, monkeypatch):
+    """Issue 21: the C loop compiles its blocks in threads; on Ctrl-C the run waited until
+    the running compilers had finished (the threads never see the signal: ~2 s). They are
+    killed now: no block library is added to the cold cache after the signal."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("SMCOSIM_BUILD_DIR", str(cache))  # a cold cache
+    proc = start(["run", ROOT / "scenarios" / "tagv_circle.yaml", "--set",
+                  "experiment.stop=0.1", "--set", "experiment.mode=cosim", "--quiet", "-o",
+                  tmp_path / "out"], tmp_path)
+    wait_for(lambda: any(cache.glob("smcosim_block_*.c")), proc)  # a block compiles
+    libraries = set(cache.glob("smcosim_block_*.so"))
+    code, text, _ = interrupt(proc, signal.SIGINT)
+    assert code == 1 and "interrupted by SIGINT" in text and "Traceback" not in text, text
+    assert set(cache.glob("smcosim_block_*.so")) == libraries
+    assert not [p for p in cache.glob("*.c") if not p.with_suffix(".so").exists()], \
+        "a killed compiler's source was left"
+
+
 def test_design_and_export_end_within_2_s_on_a_signal(tmp_path):
     path = write_scenario(tmp_path)
     design_out = tmp_path / "design"

@@ -20,7 +20,8 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-from fmus.compile import CompileError, c_compiler, run_compiler, shared_library_suffix
+from fmus.compile import CompileError, c_compiler, kill_compilers, run_compiler, \
+    shared_library_suffix
 
 #: fmus.fmu_instance.Element.convert in C, one copy for the C loop and the ME adapter:
 #: real as is, Float32 rounded to the nearest float (refused from FLOAT32_END on), Boolean
@@ -82,8 +83,15 @@ def shared_libraries(sources: dict[str, tuple[str, str]]) -> tuple[dict[str, pat
     if not missing:
         return paths, 0.0
     started = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=min(len(missing), os.cpu_count() or 1)) as pool:
+    pool = ThreadPoolExecutor(max_workers=min(len(missing), os.cpu_count() or 1))
+    try:
         list(pool.map(lambda k: shared_library(*sources[k]), missing))
+    except BaseException:  # Ctrl-C / SIGTERM, or a failed compile: compile no further
+        pool.shutdown(wait=False, cancel_futures=True)
+        kill_compilers()
+        raise
+    finally:
+        pool.shutdown(wait=True)
     return paths, time.perf_counter() - started
 
 

@@ -1,0 +1,275 @@
+"""What a user waits for (issue 21): whole commands timed from the outside, each beside its
+reference measured in the same run (min of :data:`REPEATS` runs: the machine is noisy), with
+its target and whether it is met.
+
+* ``smcosim --version`` / ``--help`` vs a bare ``python -c pass`` (target: 1.5 x it + 0.1 s);
+* ``smcosim check scenarios/tagv_circle.yaml`` (target < 1 s);
+* ``smcosim run`` of a one-FMU scenario (a CS FMU built here, 1000 steps, 2 signals) vs a fresh
+  Python process running ``fmpy.simulate_fmu`` on the same FMU (target: at most it);
+* ``smcosim run scenarios/tagv_circle.yaml`` (target < 2.5 s) and its time per plot (< 0.15 s);
+* recording cost per value (benchmarks/recording.py when present; target 0.1 us);
+* Ctrl-C: seconds from SIGINT to the exit of a run, of a matrix run (tagv_table_6_1.yaml, in
+  its second case) and of every other long command (target < 1 s).
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Callable
+
+import yaml
+
+from benchmarks.common import ROOT, exported_fmu, lag_block
+
+#: runs of each command; the minimum is reported
+REPEATS = 3
+SCENARIOS = ROOT / "scenarios"
+
+
+def _env() -> dict[str, str]:
+    return os.environ | {"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+
+
+def smcosim(*args: object) -> list[str]:
+    """The command line of ``smcosim ARGS`` in this interpreter."""
+    return [sys.executable, "-m", "orchestrator.cli", *map(str, args)]
+
+
+def wall(argv: list[str], cwd: pathlib.Path, repeats: int = REPEATS) -> float:
+    """Min wall time in s of ``argv`` over ``repeats`` runs (each must exit 0)."""
+    best = float("inf")
+    for _ in range(repeats):
+        started = time.perf_counter()
+        done = subprocess.run(argv, cwd=cwd, env=_env(), capture_output=True, text=True)
+        took = time.perf_counter() - started
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(argv[2:])} exited {done.returncode}: "
+                               f"{done.stderr.strip()[-500:]}")
+        best = min(best, took)
+    return best
+
+
+def figure(value: float, target: float, reference: float | None = None,
+           rule: str = "") -> dict:
+    """One measured figure: value, its reference, the target it must stay under."""
+    return {"value_s": value, "reference_s": reference, "target_s": target, "rule": rule,
+            "passed": value <= target}
+
+
+def stop_latency(argv: list[str], cwd: pathlib.Path, ready: Callable[[], Callable[[], bool]],
+                 repeats: int = REPEATS, env: dict[str, str] | None = None,
+                 timeout: float = 300) -> float:
+    """Min seconds from SIGINT to the exit of ``argv`` over ``repeats`` runs, each signalled
+    once the predicate ``ready()`` makes for it (before the command starts) holds."""
+    best = float("inf")
+    for _ in range(repeats):
+        is_ready = ready()
+        proc = subprocess.Popen(argv, cwd=cwd, env=_env() | (env or {}),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + timeout
+        try:
+            while not is_ready():
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"{' '.join(argv[2:])} ended (or hung) before the "
+                                       f"signal (exit {proc.returncode})")
+                time.sleep(0.02)
+            sent = time.perf_counter()
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=120)
+            best = min(best, time.perf_counter() - sent)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return best
+
+
+def _writing(out: pathlib.Path, case: str) -> Callable[[], Callable[[], bool]]:
+    """Ready once the run into ``out`` (emptied first) writes the binary rows of ``case``."""
+    def ready() -> Callable[[], bool]:
+        shutil.rmtree(out, ignore_errors=True)
+        folder = out / "results" / case
+        return lambda: any(p.stat().st_size > 0 for p in folder.glob("results.bin*.part"))
+    return ready
+
+
+def one_fmu_scenario(folder: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+    """A CS lag FMU (exported once) and a scenario running it alone: 1 s at 1 ms (1000
+    steps), its output and input recorded."""
+    fmu = exported_fmu(lag_block(), "lag")
+    path = folder / "one_fmu.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "one_fmu", "components": {"lag": {"fmu": str(fmu)}},
+        "experiment": {"stop": 1.0, "step": 0.001}, "record": ["lag.y", "lag.u"]}))
+    return fmu, path
+
+
+def _motor(folder: pathlib.Path, stop: float) -> pathlib.Path:
+    """The SMC position loop of the motor (for sweep, fit and tune; ~0.1 s per simulated s)."""
+    path = folder / f"motor_{stop:g}.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "motor",
+        "components": {"motor": {"block": "dc_motor", "level": "first_order"},
+                       "controller": {"block": "position_controller", "level": "smc",
+                                      "parameters": {"lambda": 110.0, "eta": 218.9,
+                                                     "u_max": 24.0}}},
+        "stimuli": {"reference": {"type": "step", "final": 1.0, "unit": "rad"}},
+        "connections": [{"from": "reference.y", "to": "controller.r"},
+                        {"from": "motor.flange.phi", "to": "controller.y"},
+                        {"from": "motor.flange.w", "to": "controller.y_dot"},
+                        {"from": "controller.u", "to": "motor.pin.v"}],
+        "experiment": {"stop": stop, "step": 1e-4, "record_step": 1e-3, "master": "jacobi"},
+        "record": ["motor.flange.phi", "motor.flange.w"],
+        "metrics": [{"name": "final", "kind": "final_value", "signal": "motor.flange.phi"},
+                    {"name": "overshoot", "kind": "overshoot", "signal": "motor.flange.phi",
+                     "reference": 1.0}]}, sort_keys=False))
+    return path
+
+
+def _after(seconds: float) -> Callable[[], Callable[[], bool]]:
+    """Ready ``seconds`` after the command started."""
+    def ready() -> Callable[[], bool]:
+        started = time.monotonic()
+        return lambda: time.monotonic() - started >= seconds
+    return ready
+
+
+def _files(folder: pathlib.Path, pattern: str) -> Callable[[], Callable[[], bool]]:
+    """Ready once ``folder`` (emptied before the command starts) holds a ``pattern`` file."""
+    def ready() -> Callable[[], bool]:
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(parents=True)
+        return lambda: any(folder.glob(pattern))
+    return ready
+
+
+def command_stops(tmp: pathlib.Path) -> dict[str, float]:
+    """Ctrl-C latency of each long command, signalled while it works: once a file it writes
+    appears, or (commands that write at their end) at 60 % of its uninterrupted wall time."""
+    motor = _motor(tmp, 30.0)
+    lam = "components.controller.parameters.lambda=" + ",".join(map(str, range(100, 130)))
+    build = tmp / "build-tmp"  # the export's temporary build folder appears here
+    build.mkdir(exist_ok=True)
+    check = smcosim("check", SCENARIOS / "tagv_table_6_1.yaml")
+    locus = smcosim("linearize", SCENARIOS / "motor_step.yaml", "--root-locus",
+                    "components.controller.parameters.lambda", "--range", "1:200",
+                    "--points", "20000")
+    commands = {
+        "sweep": (smcosim("sweep", motor, "--grid", lam, "-o", tmp / "sweep", "--quiet"),
+                  _files(tmp / "sweep" / "points", "*.json")),
+        "fit": (smcosim("fit", motor, "--param", "components.controller.parameters.lambda="
+                        "50:200", "--target", "final=1.0", "-o", tmp / "fit", "--quiet"),
+                _files(tmp / "fit" / "points", "*.json")),
+        "tune": (smcosim("tune", motor, "--param", "components.controller.parameters.eta="
+                         "50:400", "--objective", "overshoot", "-o", tmp / "tune", "--quiet"),
+                 _files(tmp / "tune" / "points", "*.json")),
+        "design": (smcosim("design", motor, "--out", tmp / "design" / "out"),
+                   _files(tmp / "design", "out")),
+        "export": (smcosim("export", "tracked_vehicle", "--level", "skid_dynamic", "-o",
+                           tmp / "vehicle.fmu"), _files(build, "smcosim-fmu-*")),
+        "check": (check, _after(0.6 * wall(check, tmp, 1))),
+        "linearize": (locus, _after(0.6 * wall(locus, tmp, 1))),
+    }
+    out = {}
+    for name, (argv, ready) in commands.items():
+        try:
+            out[name] = stop_latency(argv, tmp, ready, repeats=2, env={"TMPDIR": str(build)})
+        except RuntimeError as exc:
+            out[name] = float("nan")
+            print(f"user_waits: Ctrl-C of {name} not measured: {exc}", file=sys.stderr)
+    return out
+
+
+def recording() -> dict:
+    """The recording benchmark (benchmarks/recording.py) when present."""
+    if importlib.util.find_spec("benchmarks.recording") is None:
+        return {"error": "benchmarks/recording.py not present yet"}
+    from benchmarks import recording as bench_recording
+    return bench_recording.run()
+
+
+def run() -> dict:
+    """Every figure of the section "what a user waits for"."""
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="smcosim-bench-waits-"))
+    try:
+        return _measure(tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _measure(tmp: pathlib.Path) -> dict:
+    python = wall([sys.executable, "-c", "pass"], tmp)
+    start_limit = 1.5 * python + 0.1
+    rule = "1.5 x python -c pass + 0.1 s"
+    out = {"python_c_pass_s": python,
+           "version": figure(wall(smcosim("--version"), tmp), start_limit, python, rule),
+           "help": figure(wall(smcosim("--help"), tmp), start_limit, python, rule),
+           "check_tagv_circle": figure(wall(smcosim("check", SCENARIOS / "tagv_circle.yaml"),
+                                            tmp), 1.0, python, "1 s")}
+    fmu, scenario = one_fmu_scenario(tmp)
+    fmpy = wall([sys.executable, "-c", "import sys; from fmpy import simulate_fmu; "
+                 "simulate_fmu(sys.argv[1], stop_time=1.0, step_size=0.001, "
+                 "output=['y', 'u'])", str(fmu)], tmp)
+    ours = wall(smcosim("run", scenario, "-o", tmp / "one_fmu", "--quiet"), tmp)
+    out["run_one_fmu"] = figure(ours, fmpy, fmpy, "a fresh python running fmpy.simulate_fmu")
+    circle = tmp / "circle"
+    out["run_tagv_circle"] = figure(wall(smcosim("run", SCENARIOS / "tagv_circle.yaml", "-o",
+                                                 circle, "--quiet"), tmp), 2.5, python, "2.5 s")
+    meta = json.loads((circle / "metrics.json").read_text())["metadata"]
+    per_plot = meta.get("plots_wall_time_s", float("nan")) / max(meta.get("plots_drawn", 0), 1)
+    out["plot_tagv_circle"] = figure(per_plot, 0.15, None, "0.15 s per plot (its last run)")
+    out["recording"] = recording()
+    run_out, matrix_out = tmp / "stop_run", tmp / "stop_matrix"
+    out["stop_run"] = figure(stop_latency(
+        smcosim("run", SCENARIOS / "tagv_circle.yaml", "--set", "experiment.stop=1000", "-o",
+                run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0, None, "1 s")
+    out["stop_matrix_run"] = figure(stop_latency(
+        smcosim("run", SCENARIOS / "tagv_table_6_1.yaml", "-o", matrix_out, "--quiet"), tmp,
+        _writing(matrix_out, "SMC_0.44_10_0")), 1.0, None,
+        "1 s (in its second case: the first one's plots pending)")
+    out["stop_commands_s"] = command_stops(tmp)
+    return out
+
+
+def lines(w: dict) -> list[str]:
+    """The section of results.md."""
+    rows = [("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
+            ("`smcosim check scenarios/tagv_circle.yaml`", "check_tagv_circle"),
+            ("`smcosim run` one CS FMU, 1000 steps", "run_one_fmu"),
+            ("`smcosim run scenarios/tagv_circle.yaml`", "run_tagv_circle"),
+            ("one plot of tagv_circle", "plot_tagv_circle"),
+            ("Ctrl-C of a run", "stop_run"), ("Ctrl-C of a matrix run", "stop_matrix_run")]
+    out = ["## 6. What a user waits for (whole commands, min of several runs)", "",
+           f"Reference `python -c pass`: {w['python_c_pass_s']:.3f} s.", "",
+           "| what | s | reference s | target | met |", "|---|---|---|---|---|"]
+    for label, key in rows:
+        f = w[key]
+        ref = "" if f["reference_s"] is None else f"{f['reference_s']:.3f}"
+        out.append(f"| {label} | {f['value_s']:.3f} | {ref} | {f['target_s']:.3g} s "
+                   f"({f['rule']}) | {'yes' if f['passed'] else 'NO'} |")
+    rec = w["recording"]
+    out += ["", "Recording: " + (rec["error"] if "error" in rec else
+                                 ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else
+                                           f"{k} {v}" for k, v in rec.items())), "",
+            "Ctrl-C of every other long command (s from SIGINT to exit; target 1 s): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in w["stop_commands_s"].items()), ""]
+    return out
+
+
+def summary(w: dict) -> str:
+    """One console line per figure with its target and verdict."""
+    keys = ("version", "help", "check_tagv_circle", "run_one_fmu", "run_tagv_circle",
+            "plot_tagv_circle", "stop_run", "stop_matrix_run")
+    text = [f"{k}: {w[k]['value_s']:.3f} s (target {w[k]['target_s']:.3g} s: "
+            f"{'pass' if w[k]['passed'] else 'FAIL'})" for k in keys]
+    text += [f"stop {k}: {v:.2f} s (target 1 s: {'pass' if v <= 1 else 'FAIL'})"
+             for k, v in w["stop_commands_s"].items()]
+    return "\n".join(text)
