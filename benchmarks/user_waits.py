@@ -142,6 +142,17 @@ def _after(seconds: float) -> Callable[[], Callable[[], bool]]:
     return ready
 
 
+def _midway(argv: list[str], cwd: pathlib.Path) -> Callable[[], Callable[[], bool]]:
+    """Ready at 60 % of the wall time of ``argv`` uninterrupted (measured on first use)."""
+    measured: list[float] = []
+
+    def ready() -> Callable[[], bool]:
+        if not measured:
+            measured.append(wall(argv, cwd, 1))
+        return _after(0.6 * measured[0])()
+    return ready
+
+
 def _files(folder: pathlib.Path, pattern: str) -> Callable[[], Callable[[], bool]]:
     """Ready once ``folder`` (emptied before the command starts) holds a ``pattern`` file."""
     def ready() -> Callable[[], bool]:
@@ -160,8 +171,7 @@ def command_stops(tmp: pathlib.Path) -> dict[str, float]:
     build.mkdir(exist_ok=True)
     check = smcosim("check", SCENARIOS / "tagv_table_6_1.yaml")
     locus = smcosim("linearize", SCENARIOS / "motor_step.yaml", "--root-locus",
-                    "components.controller.parameters.lambda", "--range", "1:200",
-                    "--points", "20000")
+                    "controller.lambda", "--range", "1:200", "--points", "10000")
     commands = {
         "sweep": (smcosim("sweep", motor, "--grid", lam, "-o", tmp / "sweep", "--quiet"),
                   _files(tmp / "sweep" / "points", "*.json")),
@@ -175,8 +185,8 @@ def command_stops(tmp: pathlib.Path) -> dict[str, float]:
                    _files(tmp / "design", "out")),
         "export": (smcosim("export", "tracked_vehicle", "--level", "skid_dynamic", "-o",
                            tmp / "vehicle.fmu"), _files(build, "smcosim-fmu-*")),
-        "check": (check, _after(0.6 * wall(check, tmp, 1))),
-        "linearize": (locus, _after(0.6 * wall(locus, tmp, 1))),
+        "check": (check, _midway(check, tmp)),
+        "linearize": (locus, _midway(locus, tmp)),
     }
     out = {}
     for name, (argv, ready) in commands.items():
@@ -207,51 +217,71 @@ def run() -> dict:
 
 def _measure(tmp: pathlib.Path) -> dict:
     python = wall([sys.executable, "-c", "pass"], tmp)
-    start_limit = 1.5 * python + 0.1
-    rule = "1.5 x python -c pass + 0.1 s"
-    out = {"python_c_pass_s": python,
-           "version": figure(wall(smcosim("--version"), tmp), start_limit, python, rule),
-           "help": figure(wall(smcosim("--help"), tmp), start_limit, python, rule),
-           "check_tagv_circle": figure(wall(smcosim("check", SCENARIOS / "tagv_circle.yaml"),
-                                            tmp), 1.0, python, "1 s")}
+    start_limit, rule = 1.5 * python + 0.1, "1.5 x python -c pass + 0.1 s"
     fmu, scenario = one_fmu_scenario(tmp)
-    fmpy = wall([sys.executable, "-c", "import sys; from fmpy import simulate_fmu; "
-                 "simulate_fmu(sys.argv[1], stop_time=1.0, step_size=0.001, "
-                 "output=['y', 'u'])", str(fmu)], tmp)
-    ours = wall(smcosim("run", scenario, "-o", tmp / "one_fmu", "--quiet"), tmp)
-    out["run_one_fmu"] = figure(ours, fmpy, fmpy, "a fresh python running fmpy.simulate_fmu")
-    circle = tmp / "circle"
-    out["run_tagv_circle"] = figure(wall(smcosim("run", SCENARIOS / "tagv_circle.yaml", "-o",
-                                                 circle, "--quiet"), tmp), 2.5, python, "2.5 s")
-    meta = json.loads((circle / "metrics.json").read_text())["metadata"]
-    per_plot = meta.get("plots_wall_time_s", float("nan")) / max(meta.get("plots_drawn", 0), 1)
-    out["plot_tagv_circle"] = figure(per_plot, 0.15, None, "0.15 s per plot (its last run)")
+    circle, run_out, matrix_out = tmp / "circle", tmp / "stop_run", tmp / "stop_matrix"
+
+    def per_plot() -> dict:
+        meta = json.loads((circle / "metrics.json").read_text())["metadata"]
+        return figure(meta["plots_wall_time_s"] / max(meta["plots_drawn"], 1), 0.15, None,
+                      "0.15 s per plot (in its last run)")
+    figures = {
+        "version": lambda: figure(wall(smcosim("--version"), tmp), start_limit, python, rule),
+        "help": lambda: figure(wall(smcosim("--help"), tmp), start_limit, python, rule),
+        "check_tagv_circle": lambda: figure(
+            wall(smcosim("check", SCENARIOS / "tagv_circle.yaml"), tmp), 1.0, python, "1 s"),
+        "run_one_fmu": lambda: _one_fmu(fmu, scenario, tmp),
+        "run_tagv_circle": lambda: figure(wall(smcosim(
+            "run", SCENARIOS / "tagv_circle.yaml", "-o", circle, "--quiet"), tmp), 2.5,
+            python, "2.5 s"),
+        "plot_tagv_circle": per_plot,
+        "stop_run": lambda: figure(stop_latency(smcosim(
+            "run", SCENARIOS / "tagv_circle.yaml", "--set", "experiment.stop=1000", "-o",
+            run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0, None, "1 s"),
+        "stop_matrix_run": lambda: figure(stop_latency(smcosim(
+            "run", SCENARIOS / "tagv_table_6_1.yaml", "-o", matrix_out, "--quiet"), tmp,
+            _writing(matrix_out, "SMC_0.44_10_0")), 1.0, None,
+            "1 s (in its second case: the first one's plots pending)"),
+    }
+    out: dict = {"python_c_pass_s": python}
+    for name, measure in figures.items():
+        try:
+            out[name] = measure()
+        except (RuntimeError, OSError, KeyError) as exc:  # say so, measure the others
+            out[name] = {"error": str(exc)}
     out["recording"] = recording()
-    run_out, matrix_out = tmp / "stop_run", tmp / "stop_matrix"
-    out["stop_run"] = figure(stop_latency(
-        smcosim("run", SCENARIOS / "tagv_circle.yaml", "--set", "experiment.stop=1000", "-o",
-                run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0, None, "1 s")
-    out["stop_matrix_run"] = figure(stop_latency(
-        smcosim("run", SCENARIOS / "tagv_table_6_1.yaml", "-o", matrix_out, "--quiet"), tmp,
-        _writing(matrix_out, "SMC_0.44_10_0")), 1.0, None,
-        "1 s (in its second case: the first one's plots pending)")
     out["stop_commands_s"] = command_stops(tmp)
     return out
 
 
+def _one_fmu(fmu: pathlib.Path, scenario: pathlib.Path, tmp: pathlib.Path) -> dict:
+    """``smcosim run`` of the one-FMU scenario vs a fresh Python running FMPy on the FMU."""
+    fmpy = wall([sys.executable, "-c", "import sys; from fmpy import simulate_fmu; "
+                 "simulate_fmu(sys.argv[1], stop_time=1.0, step_size=0.001, "
+                 "output=['y', 'u'])", str(fmu)], tmp)
+    ours = wall(smcosim("run", scenario, "-o", tmp / "one_fmu", "--quiet"), tmp)
+    return figure(ours, fmpy, fmpy, "a fresh python running fmpy.simulate_fmu")
+
+
+#: the figures of the table, in order
+FIGURES = (("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
+           ("`smcosim check scenarios/tagv_circle.yaml`", "check_tagv_circle"),
+           ("`smcosim run` one CS FMU, 1000 steps", "run_one_fmu"),
+           ("`smcosim run scenarios/tagv_circle.yaml`", "run_tagv_circle"),
+           ("one plot of tagv_circle", "plot_tagv_circle"),
+           ("Ctrl-C of a run", "stop_run"), ("Ctrl-C of a matrix run", "stop_matrix_run"))
+
+
 def lines(w: dict) -> list[str]:
     """The section of results.md."""
-    rows = [("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
-            ("`smcosim check scenarios/tagv_circle.yaml`", "check_tagv_circle"),
-            ("`smcosim run` one CS FMU, 1000 steps", "run_one_fmu"),
-            ("`smcosim run scenarios/tagv_circle.yaml`", "run_tagv_circle"),
-            ("one plot of tagv_circle", "plot_tagv_circle"),
-            ("Ctrl-C of a run", "stop_run"), ("Ctrl-C of a matrix run", "stop_matrix_run")]
     out = ["## 6. What a user waits for (whole commands, min of several runs)", "",
            f"Reference `python -c pass`: {w['python_c_pass_s']:.3f} s.", "",
            "| what | s | reference s | target | met |", "|---|---|---|---|---|"]
-    for label, key in rows:
+    for label, key in FIGURES:
         f = w[key]
+        if "error" in f:
+            out.append(f"| {label} | not measured: {f['error'][:200]} | | | |")
+            continue
         ref = "" if f["reference_s"] is None else f"{f['reference_s']:.3f}"
         out.append(f"| {label} | {f['value_s']:.3f} | {ref} | {f['target_s']:.3g} s "
                    f"({f['rule']}) | {'yes' if f['passed'] else 'NO'} |")
@@ -266,10 +296,9 @@ def lines(w: dict) -> list[str]:
 
 def summary(w: dict) -> str:
     """One console line per figure with its target and verdict."""
-    keys = ("version", "help", "check_tagv_circle", "run_one_fmu", "run_tagv_circle",
-            "plot_tagv_circle", "stop_run", "stop_matrix_run")
-    text = [f"{k}: {w[k]['value_s']:.3f} s (target {w[k]['target_s']:.3g} s: "
-            f"{'pass' if w[k]['passed'] else 'FAIL'})" for k in keys]
+    text = [f"{key}: not measured ({w[key]['error'][:120]})" if "error" in w[key] else
+            f"{key}: {w[key]['value_s']:.3f} s (target {w[key]['target_s']:.3g} s: "
+            f"{'pass' if w[key]['passed'] else 'FAIL'})" for _, key in FIGURES]
     text += [f"stop {k}: {v:.2f} s (target 1 s: {'pass' if v <= 1 else 'FAIL'})"
              for k, v in w["stop_commands_s"].items()]
     return "\n".join(text)

@@ -29,9 +29,9 @@ import numpy as np
 
 from models import path as path_tables
 from models.errors import InputError, SimulationFailure
-from orchestrator.interrupts import check_stop, interrupt_of
+from orchestrator.interrupts import interrupt_of
 from orchestrator.output import metrics as M
-from orchestrator.scenarios.build import build_system, located, recorded_signals, \
+from orchestrator.scenarios.build import build_cases, build_system, located, recorded_signals, \
     scenario_warnings, stale_surface_slopes, surface_slope
 from orchestrator.stepping.compiled import CompiledSystem
 from orchestrator.output.plots import draw
@@ -41,7 +41,7 @@ from orchestrator.output.recording import Recorder
 from orchestrator.output.result import Result
 from orchestrator.output.report import CaseOutcome, Provenance, evaluate_expectations, \
     stale_mentions, write_report
-from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, cases, load_scenario
+from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, load_scenario
 from orchestrator.stepping.stability import stability_warnings
 from orchestrator.system import System, split_address
 
@@ -274,13 +274,7 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     first; a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
     ``--set`` texts the scenario was loaded with (listed in the report). The run holds the
     lock of ``out`` (:class:`orchestrator.output.outputs.OutputLock`)."""
-    planned = cases(scenario)
-    built = []
-    with count_bar(len(planned), f"{scenario.name}: checking", "case", progress) as bar:
-        for row, col, case in planned:  # every case valid before the first one runs
-            built.append((row, col, case, build_system(case, sources, folder)))
-            check_stop()  # CasADi may have swallowed the KeyboardInterrupt of a signal
-            bar.update()
+    built = build_cases(scenario, sources, folder, progress)  # every case valid first
     folders: dict[str, str] = {}
     for row, col, _, _ in built:  # one results folder per case: labels must not collide
         label = " / ".join(p for p in (row, col) if p) or scenario.name

@@ -4,9 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from orchestrator.scenarios.build import build_system, scenario_warnings
+from orchestrator.scenarios.build import build_cases, scenario_warnings
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.scenarios.schema import cases
 
 HELP = "validate a scenario without running it (exit 0 valid, 2 invalid)"
 
@@ -19,13 +18,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the scenario and build the system of every case; warnings go to stderr."""
     scenario, sources, folder = load_from_args(args)
-    expanded = cases(scenario)
-    warnings: list[str] = []
-    for _, _, case in expanded:
-        system = build_system(case, sources, folder)
-        warnings += scenario_warnings(case, system)
+    built = build_cases(scenario, sources, folder)
+    warnings = [w for _, _, case, system in built for w in scenario_warnings(case, system)]
     for text in dict.fromkeys(warnings):
         print(f"warning: {text}", file=sys.stderr)
-    print(f"{args.scenario}: valid: {len(expanded)} case(s), {len(system.components)} "
+    system = built[-1][3]
+    print(f"{args.scenario}: valid: {len(built)} case(s), {len(system.components)} "
           f"components, {len(system.connections)} connections")
     return 0

@@ -14,7 +14,9 @@ from typing import Iterator
 
 from models.errors import InputError
 from models.units import UnitError
-from orchestrator.scenarios.schema import Plot, Scenario, SourceMap, load_libraries
+from orchestrator.interrupts import check_stop
+from orchestrator.output.progress import count_bar
+from orchestrator.scenarios.schema import Plot, Scenario, SourceMap, cases, load_libraries
 from orchestrator.scenarios.stimuli import stimulus_block
 from orchestrator.stepping.components import BlockSpec
 from orchestrator.system import System, split_address
@@ -260,3 +262,18 @@ def recorded_signals(scenario: Scenario, system: System) -> list[str]:
     for plot in scenario.plots:
         wanted += ([plot.x] if plot.x not in (None, "time") else []) + list(plot.y)
     return list(dict.fromkeys(wanted))
+
+
+def build_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
+                progress: bool | None = True) -> list[tuple[str, str, Scenario, System]]:
+    """(row, column, case, system) of every case, each built (validated) in turn under a
+    bar ("checking", shown on a terminal when it takes long); a stop signal that CasADi
+    swallowed while building is raised between cases."""
+    planned = cases(scenario)
+    built = []
+    with count_bar(len(planned), f"{scenario.name}: checking", "case", progress) as bar:
+        for row, col, case in planned:
+            built.append((row, col, case, build_system(case, sources, folder)))
+            check_stop()
+            bar.update()
+    return built
