@@ -59,7 +59,8 @@ def wall(argv: list[str], cwd: pathlib.Path, repeats: int = REPEATS) -> float:
 
 def figure(value: float, target: float, reference: float | None = None,
            rule: str = "") -> dict:
-    """One measured figure: value, its reference, the target it must stay under."""
+    """One measured figure: value, its reference, the target it must stay under and how the
+    target follows from the reference (``rule``; empty for a fixed target)."""
     return {"value_s": value, "reference_s": reference, "target_s": target, "rule": rule,
             "passed": value <= target}
 
@@ -223,25 +224,23 @@ def _measure(tmp: pathlib.Path) -> dict:
 
     def per_plot() -> dict:
         meta = json.loads((circle / "metrics.json").read_text())["metadata"]
-        return figure(meta["plots_wall_time_s"] / max(meta["plots_drawn"], 1), 0.15, None,
-                      "0.15 s per plot (in its last run)")
+        return figure(meta["plots_wall_time_s"] / max(meta["plots_drawn"], 1), 0.15)
     figures = {
         "version": lambda: figure(wall(smcosim("--version"), tmp), start_limit, python, rule),
         "help": lambda: figure(wall(smcosim("--help"), tmp), start_limit, python, rule),
         "check_tagv_circle": lambda: figure(
-            wall(smcosim("check", SCENARIOS / "tagv_circle.yaml"), tmp), 1.0, python, "1 s"),
+            wall(smcosim("check", SCENARIOS / "tagv_circle.yaml"), tmp), 1.0, python),
         "run_one_fmu": lambda: _one_fmu(fmu, scenario, tmp),
         "run_tagv_circle": lambda: figure(wall(smcosim(
             "run", SCENARIOS / "tagv_circle.yaml", "-o", circle, "--quiet"), tmp), 2.5,
-            python, "2.5 s"),
+            python),
         "plot_tagv_circle": per_plot,
         "stop_run": lambda: figure(stop_latency(smcosim(
             "run", SCENARIOS / "tagv_circle.yaml", "--set", "experiment.stop=1000", "-o",
-            run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0, None, "1 s"),
+            run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0),
         "stop_matrix_run": lambda: figure(stop_latency(smcosim(
             "run", SCENARIOS / "tagv_table_6_1.yaml", "-o", matrix_out, "--quiet"), tmp,
-            _writing(matrix_out, "SMC_0.44_10_0")), 1.0, None,
-            "1 s (in its second case: the first one's plots pending)"),
+            _writing(matrix_out, "SMC_0.44_10_0")), 1.0),
     }
     out: dict = {"python_c_pass_s": python}
     for name, measure in figures.items():
@@ -268,8 +267,9 @@ FIGURES = (("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
            ("`smcosim check scenarios/tagv_circle.yaml`", "check_tagv_circle"),
            ("`smcosim run` one CS FMU, 1000 steps", "run_one_fmu"),
            ("`smcosim run scenarios/tagv_circle.yaml`", "run_tagv_circle"),
-           ("one plot of tagv_circle", "plot_tagv_circle"),
-           ("Ctrl-C of a run", "stop_run"), ("Ctrl-C of a matrix run", "stop_matrix_run"))
+           ("one plot of tagv_circle (its run's plots / their number)", "plot_tagv_circle"),
+           ("Ctrl-C of a run (tagv_circle)", "stop_run"),
+           ("Ctrl-C of a matrix run (tagv_table_6_1, in its second case)", "stop_matrix_run"))
 
 
 def lines(w: dict) -> list[str]:
@@ -283,8 +283,9 @@ def lines(w: dict) -> list[str]:
             out.append(f"| {label} | not measured: {f['error'][:200]} | | | |")
             continue
         ref = "" if f["reference_s"] is None else f"{f['reference_s']:.3f}"
-        out.append(f"| {label} | {f['value_s']:.3f} | {ref} | {f['target_s']:.3g} s "
-                   f"({f['rule']}) | {'yes' if f['passed'] else 'NO'} |")
+        target = f"{f['target_s']:.3g} s" + (f" ({f['rule']})" if f["rule"] else "")
+        out.append(f"| {label} | {f['value_s']:.3f} | {ref} | {target} | "
+                   f"{'yes' if f['passed'] else 'NO'} |")
     rec = w["recording"]
     out += ["", "Recording: " + (rec["error"] if "error" in rec else
                                  ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else
