@@ -287,6 +287,14 @@ def test_progress_names_the_case_with_eta_in_every_mode_and_quiet_hides_it(tmp_p
     assert "sweep ux_motor:" in sweep and "/3 points" in sweep, sweep[-2000:]
 
 
+def test_design_shows_the_progress_of_its_closed_loop_runs(tmp_path):
+    """Issue 21: the design's verification runs (minutes for the TAGV) showed nothing."""
+    env = dict(os.environ, SMCOSIM_PROGRESS_DELAY="0", PYTHONPATH=str(ROOT))
+    text = pty_run(["design", str(ROOT / "scenarios" / "motor_step.yaml"), "--out",
+                    str(tmp_path / "d")], env)
+    assert "motor_step:" in text and "/1.5 s simulated" in text, text[-2000:]
+
+
 @pytest.mark.parametrize("text", ["", None])
 def test_an_empty_scenario_file_is_named_in_the_message(tmp_path, capsys, text):
     path = "/dev/null" if text is None else str(write_text(tmp_path / "empty.yaml", text))

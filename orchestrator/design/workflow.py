@@ -533,7 +533,8 @@ def run_design(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     runs = scenario.design.iterations if verify else 0
     for n in range(runs):
         case = closed_loop_scenario(scenario, point_keys(scenario, point))
-        measured = measure(scenario, api.simulate_scenario(case, folder=folder))
+        measured = measure(scenario, api.simulate_scenario(  # a bar on a terminal: it may
+            case, folder=folder, progress=True))  # take minutes (the TAGV's closed loop)
         outcome.runs.append(measured)
         outcome.verdicts = spec_verdicts(scenario, measured)
         if n == runs - 1:
