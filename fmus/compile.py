@@ -8,6 +8,7 @@ FMUs can live in one process).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
 import platform
@@ -17,6 +18,7 @@ import subprocess
 import tempfile
 import threading
 import time
+from typing import Iterator
 
 from models.errors import InputError
 
@@ -75,9 +77,11 @@ def compile_shared_library(sources: list[pathlib.Path], include_dirs: list[pathl
     return output
 
 
-#: compilers :func:`run_compiler` runs now, in any thread (see :func:`kill_compilers`)
+#: compilers :func:`run_compiler` runs now, in any thread, and whether they are being stopped
+#: (:func:`compilers_stopped`)
 _RUNNING: set[subprocess.Popen] = set()
 _RUNNING_LOCK = threading.Lock()
+_STOPPING = threading.Event()
 
 
 def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
@@ -91,7 +95,10 @@ def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
                                 start_new_session=True)
         with _RUNNING_LOCK:
             _RUNNING.add(proc)
+            stopping = _STOPPING.is_set()
         try:
+            if stopping:  # started while compilers are being stopped: it fails at once
+                _kill_group(proc)
             out, err = proc.communicate()
         except BaseException:
             _kill_group(proc)
@@ -102,14 +109,21 @@ def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(command, proc.returncode, out, err)
 
 
-def kill_compilers() -> None:
-    """Kill every compiler running now with its process group: a stop (Ctrl-C) reaches the
-    main thread only, not the worker threads that wait for their compilers (their compile
-    then fails; the caller is stopping anyway)."""
+@contextlib.contextmanager
+def compilers_stopped() -> Iterator[None]:
+    """Kill every compiler running now, and each one started inside the block, with its
+    process group: a stop (Ctrl-C) reaches the main thread only, not the worker threads that
+    wait for their compilers (their compiles fail; the caller is stopping anyway)."""
     with _RUNNING_LOCK:
+        _STOPPING.set()
         running = list(_RUNNING)
-    for proc in running:
-        _kill_group(proc)
+    try:
+        for proc in running:
+            _kill_group(proc)
+        yield
+    finally:
+        with _RUNNING_LOCK:
+            _STOPPING.clear()
 
 
 def _kill_group(proc: subprocess.Popen, wait_s: float = 1.0) -> None:

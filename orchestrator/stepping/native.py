@@ -20,7 +20,7 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-from fmus.compile import CompileError, c_compiler, kill_compilers, run_compiler, \
+from fmus.compile import CompileError, c_compiler, compilers_stopped, run_compiler, \
     shared_library_suffix
 
 #: fmus.fmu_instance.Element.convert in C, one copy for the C loop and the ME adapter:
@@ -87,8 +87,8 @@ def shared_libraries(sources: dict[str, tuple[str, str]]) -> tuple[dict[str, pat
     try:
         list(pool.map(lambda k: shared_library(*sources[k]), missing))
     except BaseException:  # Ctrl-C / SIGTERM, or a failed compile: compile no further
-        pool.shutdown(wait=False, cancel_futures=True)
-        kill_compilers()
+        with compilers_stopped():
+            pool.shutdown(wait=True, cancel_futures=True)
         raise
     finally:
         pool.shutdown(wait=True)
