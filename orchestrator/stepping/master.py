@@ -14,9 +14,13 @@ Reference semantics (clear and simple; fast paths are tested against it):
 * **Stepping from T**: *Jacobi* steps every due component over its step with the inputs held at
   their values at T. *Gauss-Seidel* steps them one after the other in dependency order (sources
   first; within a cycle, in the order the components were added); a component's zero-delay
-  input from a source that has already stepped to the same end time takes that source's new
-  output (``y_src(T + N)``) instead of ``y_src(T)``. Sampled blocks still update their discrete
-  state with the inputs exchanged at T.
+  input from a source that has already stepped to the same end time takes what that source
+  passes on over its step instead of ``y_src(T)``: its new output ``y_src(T + N)`` when it has
+  continuous states (``ComponentSpec.continuous_states``: FMUs of other tools always), its
+  value at T for the inputs Gauss-Seidel gave it when it has none (a stimulus, a static map:
+  no look-ahead on functions of time). Sampled blocks still update their discrete state with
+  the inputs exchanged at T, and none takes its next sample early
+  (:meth:`Component.held_outputs`; README "Interface timing").
 * Recording instants are multiples of ``record_interval``; a signal's recorded value is the
   component's output (or input) at its latest communication point (zero-order hold).
 
@@ -201,6 +205,10 @@ class _Exchange:
         self.port_groups = [(g, is_loop(g, edges)) for g in inputs_first]
         self.loops = [g for g, loop in self.port_groups if loop]
         self.gs_order = [n for g in topological_groups(self.names, comp_edges) for n in g]
+        #: sources of zero-delay connections without continuous states: under Gauss-Seidel
+        #: they pass on their outputs at the step's start, read before they step
+        self.start_value_sources = {n for n in comp_edges
+                                    if not self.specs[n].continuous_states}
 
     def load(self) -> None:
         """Instantiate every component."""
@@ -354,28 +362,46 @@ class _Exchange:
             comp = self.comps[n]
             end = tick + self.plan.steps[n]
             if self.algorithm == "gauss_seidel":
-                for port in self.specs[n].input_index:
-                    feed = self.feeds.get((n, port))
-                    if feed is None or feed[1] != 0 or feed[0].source not in stepped \
-                            or self.time[feed[0].source] != end:
-                        continue
-                    conn = feed[0]
-                    if stepped[conn.source] is None:
-                        stepped[conn.source] = self._peek(conn.source, end)
-                    o = self.specs[conn.source].output_index[conn.source_port]
-                    comp.u[self.specs[n].input_index[port]] = conn.convert(
-                        stepped[conn.source][o])
+                self._take_stepped_outputs(n, end, stepped)
+                if n in self.start_value_sources:
+                    stepped[n] = np.asarray(self._call(n, tick, "outputs", comp.held_outputs,
+                                                       tick), dtype=float)
             self._call(n, tick, "do_step", comp.do_step, tick)
             self.time[n] = end
-            stepped[n] = None
+            stepped.setdefault(n, None)
 
-    def _peek(self, comp: str, tick: int) -> np.ndarray:
-        """Outputs at ``tick`` without side effects (rolled back when impure)."""
+    def _take_stepped_outputs(self, comp: str, end: int,
+                              stepped: dict[str, np.ndarray | None]) -> None:
+        """Gauss-Seidel: the zero-delay inputs of ``comp`` from sources ``stepped`` already to
+        the same ``end`` take what those pass on over their step: a source with continuous
+        states its outputs at ``end`` (read once, rolled back when impure), one without its
+        outputs at the step's start for the inputs it was given (read before it stepped);
+        no source takes a new sample for it (README "Interface timing")."""
+        spec, component = self.specs[comp], self.comps[comp]
+        taken = False
+        for port, i in spec.input_index.items():
+            feed = self.feeds.get((comp, port))
+            if feed is None or feed[1] != 0 or feed[0].source not in stepped \
+                    or self.time[feed[0].source] != end:
+                continue
+            conn = feed[0]
+            if stepped[conn.source] is None:
+                stepped[conn.source] = self._outputs_after_step(conn.source, end)
+            o = self.specs[conn.source].output_index[conn.source_port]
+            component.u[i] = conn.convert(stepped[conn.source][o])
+            taken = True
+        if taken:  # recorded as held over the step
+            self.history[comp].restate_inputs(spec.received(component.u))
+
+    def _outputs_after_step(self, comp: str, end: int) -> np.ndarray:
+        """The held outputs of ``comp`` at ``end``, its time after its step, without side
+        effects (rolled back when impure)."""
         component = self.comps[comp]
         snapshot = None
         if not component.pure_outputs and component.can_rollback:
             snapshot = component.get_state()
-        y = np.asarray(self._call(comp, tick, "outputs", component.outputs, tick), dtype=float)
+        y = np.asarray(self._call(comp, end, "outputs", component.held_outputs, end),
+                       dtype=float)
         if snapshot is not None:
             component.set_state(snapshot)
             component.free_state(snapshot)
@@ -489,14 +515,20 @@ def run(system, stop_time: float, *, step: float | None = None,
             check_stop()
             ex.exchange(tick)
             _read_strings(ex, texts, held, tick)
-            if tick % plan_.record == 0 or tick == end:
-                recorder.write(tb.seconds(tick), ex.sample(sig, tick))
-                if texts:
-                    recorder.write_strings(tb.seconds(tick), [held[n] for n in texts])
-                reached(tb.seconds(tick))
+            recorded = tick % plan_.record == 0 or tick == end
             if tick >= end:
+                if recorded:
+                    _record(recorder, reached, tb.seconds(tick), ex.sample(sig, tick), texts, held)
                 break
-            ex.step(tick)
+            exchanged = ex.sample(sig, tick) if recorded else []
+            try:
+                ex.step(tick)
+            except BaseException:
+                if recorded:  # the row as exchanged: the step did not complete
+                    _record(recorder, reached, tb.seconds(tick), exchanged, texts, held)
+                raise
+            if recorded:  # the inputs held over the step (Gauss-Seidel may change them)
+                _record(recorder, reached, tb.seconds(tick), ex.sample(sig, tick), texts, held)
             stopped = _stopped(ex)
             if stopped is not None:
                 end = min(end, int(np.floor(stopped[1] / tb.tick + 1e-9)))
@@ -528,6 +560,15 @@ def run(system, stop_time: float, *, step: float | None = None,
                                                        "time": stopped[1]}}
     return recorder.close(True, _wall(started) | {"stepping_wall_time": stepping} |
                           _cost(stepping, tick, plan_.steps) | extra)
+
+
+def _record(recorder: Recorder, reached: Callable[[float], None], t: float, row: list[float],
+            texts: Sequence[str], held: dict[str, str]) -> None:
+    """The recorded row at ``t`` s (and its Strings); the progress moves there (``reached``)."""
+    recorder.write(t, row)
+    if texts:
+        recorder.write_strings(t, [held[n] for n in texts])
+    reached(t)
 
 
 def _cost(stepping: float, tick: int, steps: dict[str, int]) -> dict:
