@@ -7,13 +7,12 @@ its target and whether it is met.
 * ``smcosim run`` of a one-FMU scenario (a CS FMU built here, 1000 steps, 2 signals) vs a fresh
   Python process running ``fmpy.simulate_fmu`` on the same FMU (target: at most it);
 * ``smcosim run scenarios/tagv_circle.yaml`` (target < 2.5 s) and its time per plot (< 0.15 s);
-* recording cost per value (benchmarks/recording.py when present; target 0.1 us);
+* recording cost per value (from benchmarks/recording.py's section; target 0.1 us);
 * Ctrl-C: seconds from SIGINT to the exit of a run, of a matrix run (tagv_table_6_1.yaml, in
   its second case) and of every other long command (target < 1 s).
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import pathlib
@@ -199,14 +198,6 @@ def command_stops(tmp: pathlib.Path) -> dict[str, float]:
     return out
 
 
-def recording() -> dict:
-    """The recording benchmark (benchmarks/recording.py) when present."""
-    if importlib.util.find_spec("benchmarks.recording") is None:
-        return {"error": "benchmarks/recording.py not present yet"}
-    from benchmarks import recording as bench_recording
-    return bench_recording.run()
-
-
 def run() -> dict:
     """Every figure of the section "what a user waits for"."""
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="smcosim-bench-waits-"))
@@ -248,7 +239,6 @@ def _measure(tmp: pathlib.Path) -> dict:
             out[name] = measure()
         except (RuntimeError, OSError, KeyError) as exc:  # say so, measure the others
             out[name] = {"error": str(exc)}
-    out["recording"] = recording()
     out["stop_commands_s"] = command_stops(tmp)
     return out
 
@@ -272,9 +262,17 @@ FIGURES = (("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
            ("Ctrl-C of a matrix run (tagv_table_6_1, in its second case)", "stop_matrix_run"))
 
 
-def lines(w: dict) -> list[str]:
-    """The section of results.md."""
-    out = ["## 6. What a user waits for (whole commands, min of several runs)", "",
+def recording_figure(rec: dict | None) -> dict:
+    """Recording's us per value (blocks of the native loop) of benchmarks/recording.py."""
+    if not rec or "error" in rec:
+        return {"error": (rec or {}).get("error", "benchmarks/recording.py did not run")}
+    return {"value_us": rec["us_per_value_blocks"], "target_us": 0.1,
+            "passed": rec["us_per_value_blocks"] <= 0.1}
+
+
+def lines(w: dict, rec: dict | None = None) -> list[str]:
+    """The section of results.md (``rec``: the result of benchmarks/recording.py)."""
+    out = ["## 7. What a user waits for (whole commands, min of several runs)", "",
            f"Reference `python -c pass`: {w['python_c_pass_s']:.3f} s.", "",
            "| what | s | reference s | target | met |", "|---|---|---|---|---|"]
     for label, key in FIGURES:
@@ -286,20 +284,24 @@ def lines(w: dict) -> list[str]:
         target = f"{f['target_s']:.3g} s" + (f" ({f['rule']})" if f["rule"] else "")
         out.append(f"| {label} | {f['value_s']:.3f} | {ref} | {target} | "
                    f"{'yes' if f['passed'] else 'NO'} |")
-    rec = w["recording"]
-    out += ["", "Recording: " + (rec["error"] if "error" in rec else
-                                 ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else
-                                           f"{k} {v}" for k, v in rec.items())), "",
+    r = recording_figure(rec)
+    out += ["", "Recording (section 6): " + (r["error"] if "error" in r else
+            f"{r['value_us']:.4f} us per value, target {r['target_us']} us: "
+            f"{'met' if r['passed'] else 'NOT met'}"), "",
             "Ctrl-C of every other long command (s from SIGINT to exit; target 1 s): "
             + ", ".join(f"{k} {v:.2f}" for k, v in w["stop_commands_s"].items()), ""]
     return out
 
 
-def summary(w: dict) -> str:
+def summary(w: dict, rec: dict | None = None) -> str:
     """One console line per figure with its target and verdict."""
     text = [f"{key}: not measured ({w[key]['error'][:120]})" if "error" in w[key] else
             f"{key}: {w[key]['value_s']:.3f} s (target {w[key]['target_s']:.3g} s: "
             f"{'pass' if w[key]['passed'] else 'FAIL'})" for _, key in FIGURES]
+    r = recording_figure(rec)
+    text.append(f"recording: not measured ({r['error']})" if "error" in r else
+                f"recording: {r['value_us']:.4f} us per value (target 0.1 us: "
+                f"{'pass' if r['passed'] else 'FAIL'})")
     text += [f"stop {k}: {v:.2f} s (target 1 s: {'pass' if v <= 1 else 'FAIL'})"
              for k, v in w["stop_commands_s"].items()]
     return "\n".join(text)

@@ -11,12 +11,16 @@ import textwrap
 from typing import Mapping, Protocol, Sequence
 
 import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.layout_engine import TightLayoutEngine
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from orchestrator.output.decimate import kept_samples
+from orchestrator.scenarios.schema import Plot
 
-from orchestrator.scenarios.schema import Plot  # noqa: E402
+DPI = 110  #: pixels per inch of the figures and their PNG files
 
 
 class Series(Protocol):
@@ -105,7 +109,7 @@ def _axes_time(ax, spec: Plot, results: Mapping[str, Series], extent: _Extent,
                signals: list[str] | None = None, first_color: int = 0) -> None:
     """Signals over time (or over ``spec.x``); ``signals`` a subset of ``spec.y`` drawn with
     colours from ``first_color`` on (for a second y axis)."""
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     k = first_color
     for label, res in results.items():
         for ysig in signals or spec.y:
@@ -181,7 +185,8 @@ def figure(spec: Plot, results: Mapping[str, Series],
         groups.setdefault(unit_of(results, y), []).append(y)
     if spec.kind == "time" and n == 1 and len(groups) == 2:
         return _two_units(spec, results, list(groups.values()))
-    fig, axes = plt.subplots(1, n, figsize=(6.0 + 4.0 * (n - 1), 4.5), squeeze=False)
+    fig = _agg_figure(6.0 + 4.0 * (n - 1), 4.5)
+    axes = fig.subplots(1, n, squeeze=False)
     main = axes[0][0]
     xlabel, ylabel = _axis_labels(spec, results)
     for ax in axes[0]:
@@ -199,20 +204,29 @@ def figure(spec: Plot, results: Mapping[str, Series],
         ax.set_xlim(*zoom.xlim)
         ax.set_ylim(*zoom.ylim)
         ax.set_title(f"region ({zoom.name})")
-        main.add_patch(plt.Rectangle((zoom.xlim[0], zoom.ylim[0]), zoom.xlim[1] - zoom.xlim[0],
+        main.add_patch(Rectangle((zoom.xlim[0], zoom.ylim[0]), zoom.xlim[1] - zoom.xlim[0],
                                      zoom.ylim[1] - zoom.ylim[0], fill=False, lw=0.8,
                                      ls=":", color="0.3"))
         main.annotate(f"({zoom.name})", (zoom.xlim[1], zoom.ylim[1]), fontsize=9)
     main.set_title(textwrap.fill(spec.title or spec.name, 55), fontsize=10)
-    fig.tight_layout()
-    _legend(fig, main, [main])
+    _layout(fig, main, [main])
+    return fig
+
+
+def _agg_figure(width: float, height: float) -> Figure:
+    """A figure of ``width`` x ``height`` inches on its own Agg canvas (no pyplot: nothing
+    global to close, no interactive backend), at the dpi of its PNG file so that the layout's
+    text measurements serve the drawing."""
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
     return fig
 
 
 def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]]):
     """A time plot of signals in two units: the second unit on a right-hand axis, each axis
     fitted to its own signals, one legend."""
-    fig, main = plt.subplots(figsize=(6.4, 4.5))
+    fig = _agg_figure(6.4, 4.5)
+    main = fig.subplots()
     twin = main.twinx()
     for ax, signals, first in ((main, groups[0], 0),
                                (twin, groups[1], len(groups[0]) * len(results))):
@@ -223,21 +237,70 @@ def _two_units(spec: Plot, results: Mapping[str, Series], groups: list[list[str]
     main.grid(True, lw=0.4, alpha=0.6)
     main.set_xlabel(_axis_labels(spec, results)[0])
     main.set_title(textwrap.fill(spec.title or spec.name, 55), fontsize=10)
-    fig.tight_layout()
-    _legend(fig, main, [main, twin])
+    _layout(fig, main, [main, twin])
     return fig
 
 
-def _legend(fig, main, axes: list) -> None:
-    """One legend of the entries of ``axes``: on ``main``, or below the figure when there
-    are more than four (many cases: not over the trajectories)."""
+def _layout(fig, main, axes: list) -> None:
+    """Lay the figure out once (a single measuring pass, no layout engine left to lay it out
+    again when saved) with one legend of the entries of ``axes``: on ``main``, or below the
+    axes when there are more than four (many cases: not over the trajectories), the figure
+    grown to hold it; then decimate its lines to its pixels."""
     handles = [h for ax in axes for h in ax.get_legend_handles_labels()[0]]
     labels = [t for ax in axes for t in ax.get_legend_handles_labels()[1]]
+    # rect=None: the default rect (0, 0, 1, 1) makes matplotlib measure every axes twice
+    TightLayoutEngine(rect=None).execute(fig)
     if len(labels) > 4:
-        fig.legend(handles, labels, fontsize=8, loc="upper center", ncol=min(len(labels), 3),
-                   bbox_to_anchor=(0.5, 0.0), frameon=False)
+        legend = fig.legend(handles, labels, fontsize=8, loc="lower center",
+                            ncol=min(len(labels), 3), frameon=False)
+        _grow_below(fig, legend)
     else:
         main.legend(handles, labels, fontsize=8, loc="best")
+    _decimate(fig)
+
+
+def _grow_below(fig, legend) -> None:
+    """Grow ``fig`` at the bottom (and evenly at the sides if ``legend`` is wider) to hold
+    ``legend`` centred below the axes, which keep their size and place in inches."""
+    box = legend.get_window_extent(fig.canvas.get_renderer())
+    width, height = fig.get_size_inches()
+    below = box.height / fig.dpi + _PAD_INCHES
+    grown = max(width, box.width / fig.dpi + 2 * _PAD_INCHES)
+    side = (grown - width) / 2
+    params = fig.subplotpars
+    fig.set_size_inches(grown, height + below)
+    fig.subplots_adjust(left=(side + params.left * width) / grown,
+                        right=(side + params.right * width) / grown,
+                        bottom=(below + params.bottom * height) / (height + below),
+                        top=(below + params.top * height) / (height + below))
+    legend.set_bbox_to_anchor((grown / 2, _PAD_INCHES), transform=fig.dpi_scale_trans)
+
+
+_PAD_INCHES = 0.1  #: blank margin around a legend below the axes
+
+
+def _decimate(fig) -> None:
+    """Draw each solid, marker-less line of ``fig`` with only the samples its pixels show
+    (:func:`kept_samples`), in the figure's final layout; a legend placed "best" is fixed
+    first where the full data puts it."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        ax.apply_aspect()
+        legend = ax.get_legend()
+        if legend is not None:
+            box, anchor = legend.get_window_extent(renderer), legend.get_bbox_to_anchor()
+            legend.set_loc(((box.x0 - anchor.x0) / anchor.width,
+                            (box.y0 - anchor.y0) / anchor.height))
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            if line.get_linestyle() != "-" or line.get_marker() not in ("", "None", None) \
+                    or line.get_drawstyle() != "default":
+                continue
+            x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+            pixels = line.get_transform().transform(np.column_stack([x, y]))
+            keep = kept_samples(pixels[:, 0], pixels[:, 1])
+            if keep.size < x.size:
+                line.set_data(x[keep], y[keep])
 
 
 def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
@@ -248,7 +311,6 @@ def draw(spec: Plot, results: Mapping[str, Series], folder: pathlib.Path,
     fig = figure(spec, results, reference, slopes)
     path = folder / f"{spec.name}.png"
     tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    fig.savefig(tmp, dpi=DPI, bbox_inches=None, pil_kwargs={"compress_level": 3})
     tmp.replace(path)
     return path
