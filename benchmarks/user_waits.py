@@ -13,7 +13,6 @@ its target and whether it is met.
 """
 from __future__ import annotations
 
-import json
 import os
 import pathlib
 import shutil
@@ -27,6 +26,7 @@ from typing import Callable
 import yaml
 
 from benchmarks.common import ROOT, exported_fmu, lag_block
+from benchmarks.plots import plot_times
 
 #: runs of each command; the minimum is reported
 REPEATS = 3
@@ -214,8 +214,9 @@ def _measure(tmp: pathlib.Path) -> dict:
     circle, run_out, matrix_out = tmp / "circle", tmp / "stop_run", tmp / "stop_matrix"
 
     def per_plot() -> dict:
-        meta = json.loads((circle / "metrics.json").read_text())["metadata"]
-        return figure(meta["plots_wall_time_s"] / max(meta["plots_drawn"], 1), 0.15)
+        times = plot_times(SCENARIOS / "tagv_circle.yaml", REPEATS)
+        slowest = max(times, key=lambda name: times[name]["wall_s"])
+        return figure(times[slowest]["wall_s"], 0.15, None, f"its slowest plot, {slowest}")
     figures = {
         "version": lambda: figure(wall(smcosim("--version"), tmp), start_limit, python, rule),
         "help": lambda: figure(wall(smcosim("--help"), tmp), start_limit, python, rule),
@@ -257,7 +258,7 @@ FIGURES = (("`smcosim --version`", "version"), ("`smcosim --help`", "help"),
            ("`smcosim check scenarios/tagv_circle.yaml`", "check_tagv_circle"),
            ("`smcosim run` one CS FMU, 1000 steps", "run_one_fmu"),
            ("`smcosim run scenarios/tagv_circle.yaml`", "run_tagv_circle"),
-           ("one plot of tagv_circle (its run's plots / their number)", "plot_tagv_circle"),
+           ("one plot of tagv_circle (benchmarks/plots.py)", "plot_tagv_circle"),
            ("Ctrl-C of a run (tagv_circle)", "stop_run"),
            ("Ctrl-C of a matrix run (tagv_table_6_1, in its second case)", "stop_matrix_run"))
 

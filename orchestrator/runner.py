@@ -349,18 +349,15 @@ def _run_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     outcomes, results = _simulate_cases(scenario, sources, folder, out, progress, built,
                                         unstable)
     stopped = bool(outcomes) and was_interrupted(outcomes[-1])
-    drawing = time.perf_counter()
     figures = _draw_plots(scenario, results, out / "plots",
                           {(row, col): system for row, col, _, system in built}, stopped,
                           progress)
-    drawn_in = time.perf_counter() - drawing
     if figures.skipped:
         say(f"note: plots skipped because the run was stopped: {', '.join(figures.skipped)} "
             f"(run again to draw them)")
     expectations = evaluate_expectations(scenario, outcomes)
     metadata = {"scenario": scenario.name, "cases": len(outcomes), "cases_planned": len(built),
                 "wall_time_s": sum(o.wall_time for o in outcomes),
-                "plots_drawn": len(figures.drawn), "plots_wall_time_s": drawn_in,
                 "expectations_passed": sum(r.passed for r in expectations),
                 "expectations_total": len(expectations)} | _stepping(results)
     provenance = Provenance(files=sources.files(), overrides=list(overrides or []),
