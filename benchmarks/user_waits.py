@@ -92,12 +92,11 @@ def stop_latency(argv: list[str], cwd: pathlib.Path, ready: Callable[[], Callabl
     return best
 
 
-def _writing(out: pathlib.Path, case: str) -> Callable[[], Callable[[], bool]]:
-    """Ready once the run into ``out`` (emptied first) writes the binary rows of ``case``."""
+def _running(out: pathlib.Path, case: str) -> Callable[[], Callable[[], bool]]:
+    """Ready once the run into ``out`` (emptied first) has started ``case`` (its folder)."""
     def ready() -> Callable[[], bool]:
         shutil.rmtree(out, ignore_errors=True)
-        folder = out / "results" / case
-        return lambda: any(p.stat().st_size > 0 for p in folder.glob("results.bin*.part"))
+        return (out / "results" / case).is_dir
     return ready
 
 
@@ -229,10 +228,10 @@ def _measure(tmp: pathlib.Path) -> dict:
         "plot_tagv_circle": per_plot,
         "stop_run": lambda: figure(stop_latency(smcosim(
             "run", SCENARIOS / "tagv_circle.yaml", "--set", "experiment.stop=1000", "-o",
-            run_out, "--quiet"), tmp, _writing(run_out, "tagv_circle")), 1.0),
+            run_out, "--quiet"), tmp, _running(run_out, "tagv_circle")), 1.0),
         "stop_matrix_run": lambda: figure(stop_latency(smcosim(
             "run", SCENARIOS / "tagv_table_6_1.yaml", "-o", matrix_out, "--quiet"), tmp,
-            _writing(matrix_out, "SMC_0.44_10_0")), 1.0),
+            _running(matrix_out, "SMC_0.44_10_0")), 1.0),
     }
     out: dict = {"python_c_pass_s": python}
     for name, measure in figures.items():

@@ -391,7 +391,7 @@ def _simulate_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
         for k, (row, col, case, system) in enumerate(built, 1):
             label = " / ".join(p for p in (row, col) if p) or scenario.name
             bar.set_description_str(f"case {k}/{len(built)} {label}" if len(built) > 1
-                                    else label, refresh=False)
+                                    else label)  # shown at once: a case may end in one chunk
 
             def reached(t: float, before: float = done) -> None:
                 advance_to(bar, before + t)
