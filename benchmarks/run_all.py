@@ -11,8 +11,8 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from benchmarks import export, fmu_chain, native_paths, sweep, tagv_circle  # noqa: E402
-from benchmarks import recording  # noqa: E402
+from benchmarks import export, fmu_chain, native_paths, recording, sweep, tagv_circle, \
+    user_waits  # noqa: E402
 from benchmarks.common import machine  # noqa: E402
 from models import strict_json  # noqa: E402
 from models.errors import InputError  # noqa: E402
@@ -86,6 +86,9 @@ def markdown(results: dict) -> str:
     lines += _export(results["export"])
     lines += _native_paths(results["native_paths"])
     lines += recording.markdown(results["recording"])
+    waits = results["user_waits"]
+    lines += ["## 7. What a user waits for", "", f"Not measured: {waits['error']}", ""] \
+        if "error" in waits else user_waits.lines(waits, results["recording"])
     return "\n".join(lines) + "\n"
 
 
@@ -128,7 +131,7 @@ def main() -> None:
     results = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine()}
     for name, module in (("fmu_chain", fmu_chain), ("tagv_circle", tagv_circle),
                          ("native_paths", native_paths), ("sweep", sweep), ("export", export),
-                         ("recording", recording)):
+                         ("recording", recording), ("user_waits", user_waits)):
         started = time.perf_counter()
         try:
             results[name] = module.run()
@@ -146,6 +149,8 @@ def main() -> None:
           f"{t['realtime_factor_cosim_mixed']:.0f}, FMUs {t['realtime_factor_fmu']:.0f}")
     speedup = results["sweep"].get("speedup_2_workers", float("nan"))
     print(f"sweep: 2 workers speed-up {speedup:.2f}")
+    if "error" not in results["user_waits"]:
+        print(user_waits.summary(results["user_waits"], results["recording"]))
     strict_json.write_json(HERE / "results.json", results)
     (HERE / "results.md").write_text(markdown(results))
 

@@ -8,6 +8,7 @@ FMUs can live in one process).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
 import platform
@@ -15,7 +16,9 @@ import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 import time
+from typing import Iterator
 
 from models.errors import InputError
 
@@ -74,6 +77,13 @@ def compile_shared_library(sources: list[pathlib.Path], include_dirs: list[pathl
     return output
 
 
+#: compilers :func:`run_compiler` runs now, in any thread, and whether they are being stopped
+#: (:func:`compilers_stopped`)
+_RUNNING: set[subprocess.Popen] = set()
+_RUNNING_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+
+
 def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
     """Run a compiler command, output captured. Interrupted (Ctrl-C, SIGTERM), it leaves
     nothing behind: the compiler runs in a process group of its own, killed as a whole (gcc's
@@ -83,12 +93,37 @@ def run_compiler(command: list[str]) -> subprocess.CompletedProcess:
         proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, env=os.environ | {"TMPDIR": scratch},
                                 start_new_session=True)
+        with _RUNNING_LOCK:
+            _RUNNING.add(proc)
+            stopping = _STOPPING.is_set()
         try:
+            if stopping:  # started while compilers are being stopped: it fails at once
+                _kill_group(proc)
             out, err = proc.communicate()
         except BaseException:
             _kill_group(proc)
             raise
+        finally:
+            with _RUNNING_LOCK:
+                _RUNNING.discard(proc)
     return subprocess.CompletedProcess(command, proc.returncode, out, err)
+
+
+@contextlib.contextmanager
+def compilers_stopped() -> Iterator[None]:
+    """Kill every compiler running now, and each one started inside the block, with its
+    process group: a stop (Ctrl-C) reaches the main thread only, not the worker threads that
+    wait for their compilers (their compiles fail; the caller is stopping anyway)."""
+    with _RUNNING_LOCK:
+        _STOPPING.set()
+        running = list(_RUNNING)
+    try:
+        for proc in running:
+            _kill_group(proc)
+        yield
+    finally:
+        with _RUNNING_LOCK:
+            _STOPPING.clear()
 
 
 def _kill_group(proc: subprocess.Popen, wait_s: float = 1.0) -> None:

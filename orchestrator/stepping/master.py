@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time as wallclock
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -445,7 +445,8 @@ def run(system, stop_time: float, *, step: float | None = None,
         record_interval: float | None = None, output_dir: str | None = None,
         loop_solver: str | None = "fixed_point", loop_tolerance: float = LOOP_TOLERANCE,
         loop_max_iterations: int = LOOP_MAX_ITERATIONS, progress: bool | None = None,
-        metadata: dict[str, Any] | None = None, fast: bool | None = None) -> Result:
+        metadata: dict[str, Any] | None = None, fast: bool | None = None,
+        on_time: Callable[[float], None] | None = None) -> Result:
     """Co-simulate ``system`` from 0 to ``stop_time`` s and return the recorded :class:`Result`.
 
     ``step`` is the communication step of components that give none; ``record`` the signals
@@ -454,6 +455,8 @@ def run(system, stop_time: float, *, step: float | None = None,
     exchange: ``Result.strings``, ``results.strings.csv``); ``output_dir`` also writes CSV,
     binary and metadata files (:mod:`orchestrator.output.recording`). A failure raises :class:`SimulationFailure` whose
     ``result`` attribute holds the steps computed before it (files marked incomplete).
+    ``progress`` draws a bar of its own (None: on a terminal only); ``on_time(t)`` is told
+    the time reached as it advances (the runner's bar over all cases).
 
     ``fast`` selects the stepping path: None (default) the native C loop of
     :mod:`orchestrator.stepping.fastloop` when every component is native (FMI 1.0/2.0/3.0 CS FMUs
@@ -483,8 +486,13 @@ def run(system, stop_time: float, *, step: float | None = None,
                         strings=texts)
     held: dict[str, str] = {}  # recorded String names -> text at the last exchange
     try:  # from here on the recorder is closed whatever happens
-        bar = simulation_bar(round(stop_time, 12),
-                             str(meta.get("display", meta.get("case", system.name))), progress)
+        bar = simulation_bar(round(stop_time, 12), str(meta.get("case", system.name)),
+                             progress)
+
+        def reached(t: float) -> None:
+            advance_to(bar, t)
+            if on_time is not None:
+                on_time(t)
         ex.load()
         ex.check_loops()
         for name, u in _model_exchange_start_inputs(ex).items():
@@ -499,7 +507,7 @@ def run(system, stop_time: float, *, step: float | None = None,
             check_stop()
             finished = _run_chunk(loop, recorder)
             tick = loop.tick
-            advance_to(bar, tb.seconds(tick))
+            reached(tb.seconds(tick))
         for name, last in (loop.stopped if loop is not None else {}).items():
             ex.comps[name].check_stopped(last)
         end = plan_.stop  # earlier when a component ends the simulation by itself
@@ -510,17 +518,17 @@ def run(system, stop_time: float, *, step: float | None = None,
             recorded = tick % plan_.record == 0 or tick == end
             if tick >= end:
                 if recorded:
-                    _record(recorder, bar, tb.seconds(tick), ex.sample(sig, tick), texts, held)
+                    _record(recorder, reached, tb.seconds(tick), ex.sample(sig, tick), texts, held)
                 break
             exchanged = ex.sample(sig, tick) if recorded else []
             try:
                 ex.step(tick)
             except BaseException:
                 if recorded:  # the row as exchanged: the step did not complete
-                    _record(recorder, bar, tb.seconds(tick), exchanged, texts, held)
+                    _record(recorder, reached, tb.seconds(tick), exchanged, texts, held)
                 raise
             if recorded:  # the inputs held over the step (Gauss-Seidel may change them)
-                _record(recorder, bar, tb.seconds(tick), ex.sample(sig, tick), texts, held)
+                _record(recorder, reached, tb.seconds(tick), ex.sample(sig, tick), texts, held)
             stopped = _stopped(ex)
             if stopped is not None:
                 end = min(end, int(np.floor(stopped[1] / tb.tick + 1e-9)))
@@ -554,13 +562,13 @@ def run(system, stop_time: float, *, step: float | None = None,
                           _cost(stepping, tick, plan_.steps) | extra)
 
 
-def _record(recorder: Recorder, bar, t: float, row: list[float], texts: Sequence[str],
-            held: dict[str, str]) -> None:
-    """The recorded row at ``t`` s (and its Strings); the progress bar moves there."""
+def _record(recorder: Recorder, reached: Callable[[float], None], t: float, row: list[float],
+            texts: Sequence[str], held: dict[str, str]) -> None:
+    """The recorded row at ``t`` s (and its Strings); the progress moves there (``reached``)."""
     recorder.write(t, row)
     if texts:
         recorder.write_strings(t, [held[n] for n in texts])
-    advance_to(bar, t)
+    reached(t)
 
 
 def _cost(stepping: float, tick: int, steps: dict[str, int]) -> dict:
