@@ -259,7 +259,10 @@ def figure_eight_table(a: float = 8.0, samples: int = SAMPLES_DEFAULT) -> PathTa
     return _parametric(ts, rot @ xy, rot @ v, rot @ acc, closed=True)
 
 
-def _points(points: Sequence[Sequence[float]], where: str) -> np.ndarray:
+def _points(points: Sequence[Sequence[float]], where: str, closed: bool = False) -> np.ndarray:
+    """The [x, y] points [m] of a path as an (n, 2) array; of a ``closed`` path without a
+    repeated closing point (a last point equal to the first is legal and dropped: the path
+    closes itself). InputError for too few, non-finite or consecutive equal points."""
     try:
         pts = np.asarray(points, dtype=float)
     except (TypeError, ValueError):
@@ -269,6 +272,12 @@ def _points(points: Sequence[Sequence[float]], where: str) -> np.ndarray:
                          f"got shape {pts.shape}")
     if np.any(np.hypot(*np.diff(pts, axis=0).T) <= 0):
         raise InputError(f"{where}: two consecutive points are equal")
+    if closed and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    if closed and len(pts) < 3:
+        raise InputError(f"{where}: a closed path needs at least three distinct points (two "
+                         f"points make a line that doubles back on itself; leave out "
+                         f"'closed' for the line through them), got {len(pts)}")
     return pts
 
 
@@ -276,7 +285,7 @@ def waypoints_table(points: Sequence[Sequence[float]] = ((0, 0), (5, 0), (10, 3)
                     closed: bool = False) -> PathTable:
     """A polyline through ``points`` ([x, y] in m): straight segments, curvature 0 on each
     (the heading turns at the corners; use ``spline`` for a smooth path)."""
-    pts = _points(points, "waypoints")
+    pts = _points(points, "waypoints", closed)
     if closed:
         pts = np.vstack([pts, pts[:1]])
     heading = np.unwrap(np.arctan2(*np.diff(pts, axis=0).T[::-1]))
@@ -293,8 +302,8 @@ def spline_table(points: Sequence[Sequence[float]] = ((0, 0), (5, 0), (10, 3), (
     ``s``: 0 interpolates, larger values trade closeness for smoothness, in m^2), periodic
     when ``closed``; heading and curvature from the spline's derivatives."""
     from scipy.interpolate import splev, splprep
-    pts = _points(points, "spline")
-    if closed and np.hypot(*(pts[0] - pts[-1])) > 0:
+    pts = _points(points, "spline", closed)
+    if closed:
         pts = np.vstack([pts, pts[:1]])
     degree = min(3, len(pts) - 1)
     try:
