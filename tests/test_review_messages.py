@@ -78,3 +78,39 @@ def test_an_open_two_point_spline_is_the_line_through_them(tmp_path):
     signals = recorded(tmp_path / "out")
     assert np.allclose(signals["path.error"], -1.0, atol=1e-9)
     assert np.allclose(signals["path.target.x"], 4.0, atol=1e-9)
+
+
+#: the first-order motor (J = 1e-4 kg m^2, b = 0.02 N m s/rad) with a start speed under the
+#: deprecated state name 'w' (the output is flange.w)
+MOTOR = textwrap.dedent("""\
+    name: motor_start
+    components:
+      motor: {block: dc_motor, level: first_order, parameters: {J: 1.0e-4, b: 0.02},
+              start: {w: 3.0}}
+    stimuli:
+      voltage: {type: constant, value: 0.0, unit: V}
+    connections:
+      - {from: voltage.y, to: motor.pin.v}
+    experiment: {stop: 0.01, step: 1.0e-3, mode: compiled, master: jacobi}
+    record: [motor.flange.w]
+    """)
+
+
+def test_the_start_key_the_deprecation_note_asks_for_is_taken_by_set_and_matrix(tmp_path):
+    scenario = tmp_path / "motor.yaml"
+    scenario.write_text(MOTOR)
+    code, text = cli(["check", scenario])
+    assert code == 0 and "write 'flange.w'" in text, text
+    code, text = cli(["run", scenario, "-o", tmp_path / "out", "--quiet",
+                      "--set", "components.motor.start.flange.w=5"])
+    assert code == 0, text
+    assert recorded(tmp_path / "out")["motor.flange.w"][0] == 5.0
+    # a matrix row naming the output as its key (the file's start has no such key)
+    scenario.write_text(MOTOR.replace("start: {w: 3.0}", "start: {}") + textwrap.dedent("""\
+        matrix:
+          rows:
+            spinning: {components.motor.start.flange.w: 7.0}
+        """))
+    code, text = cli(["run", scenario, "-o", tmp_path / "rows", "--quiet"])
+    assert code == 0, text
+    assert recorded(tmp_path / "rows")["motor.flange.w"][0] == 7.0

@@ -820,13 +820,28 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.strip().split("."), parsed
 
 
+#: maps whose keys are names that may contain dots (port and variable names, the dotted
+#: keys of a matrix row): a missing key there is the whole rest of the path
+_NAME_MAPS = (("components", "*", "parameters"), ("components", "*", "start"),
+              ("matrix", "rows", "*"), ("matrix", "columns", "*"))
+
+
+def _is_name_map(keys: list[str]) -> bool:
+    """True when the keys leading to a map make it one of :data:`_NAME_MAPS`."""
+    return any(len(pattern) == len(keys) and all(p in ("*", k) for p, k in zip(pattern, keys))
+               for pattern in _NAME_MAPS)
+
+
 def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") -> None:
     """Set ``value`` at a dotted path; a key may itself contain dots (e.g. a port name).
 
     At each level the longest run of segments naming an existing key wins; list items are
-    addressed by index. Missing keys are created (validation then says if they are wrong).
+    addressed by index. Missing keys are created (validation then says if they are wrong); in
+    a map of names (:data:`_NAME_MAPS`, e.g. ``start``) a missing key is the rest of the path
+    (``components.motor.start.flange.w`` sets the start value of ``flange.w``).
     """
     node: Any = data
+    keys: list[str] = []  # the keys taken so far
     i = 0
     while i < len(segments):
         last = i == len(segments) - 1
@@ -841,6 +856,7 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
                 node[idx] = copy.deepcopy(value)
                 return
             node, i = node[idx], i + 1
+            keys.append(segments[i - 1])
             continue
         if not isinstance(node, dict):
             raise InputError(f"{label} {'.'.join(segments)}: '{'.'.join(segments[:i])}' is a "
@@ -850,13 +866,15 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
             if key in node:
                 break
         else:
-            j, key = i + 1, segments[i]
+            j = len(segments) if _is_name_map(keys) else i + 1
+            key = ".".join(segments[i:j])
             if j < len(segments):
                 node[key] = {}
         if j == len(segments):
             node[key] = copy.deepcopy(value)  # never share a value between cases
             return
         node, i = node[key], j
+        keys.append(key)
 
 
 def _format_validation(exc: ValidationError, sources: SourceMap, located: bool = True) -> str:
