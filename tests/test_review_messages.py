@@ -4,13 +4,20 @@ it needs a process of its own (signals, installed packages)."""
 from __future__ import annotations
 
 import math
+import os
 import pathlib
+import signal
+import subprocess
+import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
 
 from native_paths import cli
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def path_scenario(folder: pathlib.Path, options: str, pose: tuple[float, float, float]) -> pathlib.Path:
@@ -114,3 +121,30 @@ def test_the_start_key_the_deprecation_note_asks_for_is_taken_by_set_and_matrix(
     code, text = cli(["run", scenario, "-o", tmp_path / "rows", "--quiet"])
     assert code == 0, text
     assert recorded(tmp_path / "rows")["motor.flange.w"][0] == 7.0
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.2, 0.6, 1.5])
+def test_ctrl_c_during_a_root_locus_stops_it(tmp_path, delay):
+    # 10 000 gain values of the TAGV loop (about a minute): the signal lands inside CasADi's
+    # Jacobian most of the time, where the KeyboardInterrupt used to be swallowed (the sweep
+    # ran on and exited 0)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "orchestrator.cli", "linearize",
+         str(ROOT / "scenarios" / "tagv_circle.yaml"), "--root-locus", "controller.lambda1",
+         "--range", "0:10", "--points", "10000", "--out", str(tmp_path)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:  # the poles are printed, then the sweep starts
+            if line.startswith("  pole"):
+                break
+        time.sleep(delay)  # the instant of the signal, not a synchronisation
+        assert proc.poll() is None, "linearize ended before the signal"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:  # never leave the sweep behind a failed test
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 1 and "interrupted by SIGINT" in err, err
+    assert not (tmp_path / "linearization.json").exists()

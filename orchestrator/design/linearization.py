@@ -18,6 +18,7 @@ from models.block import Block
 from models.design.linearize import StateSpace
 from models.design.root_locus import GainSweep
 from models.errors import InputError
+from orchestrator.interrupts import check_stop
 from orchestrator.stepping.fusion import FusedSystem, fuse
 from orchestrator.system import System
 
@@ -61,7 +62,9 @@ def fused_gain_sweep(fused: FusedSystem, parameter: str,
                      t: float = 0.0) -> GainSweep:
     """Root-locus sweep of ``parameter`` ("component.parameter") of a fused system, the
     other parameters at ``parameters``, linearised at the operating point (time ``t``, state
-    ``x``, discrete state ``z``; default: the start) with the inputs at their start values."""
+    ``x``, discrete state ``z``; default: the start) with the inputs at their start values.
+    Every evaluation checks the stop request: CasADi may swallow the KeyboardInterrupt of a
+    Ctrl-C that lands inside it, and the sweep would run on to its end."""
     if parameter not in fused.parameter_names:
         raise InputError(f"root locus: '{parameter}' is not a parameter of the composed "
                          f"system; parameters are {fused.parameter_names}")
@@ -74,7 +77,9 @@ def fused_gain_sweep(fused: FusedSystem, parameter: str,
     def state_matrix(value: float) -> np.ndarray:
         p = p0.copy()
         p[index] = value
-        return np.array(jac(t, x0, z0, fused.u0, p).full(), dtype=float)
+        matrix = jac(t, x0, z0, fused.u0, p).full()
+        check_stop()
+        return np.array(matrix, dtype=float)
 
     return GainSweep(state_matrix, parameter)
 
