@@ -24,10 +24,12 @@ def check_members(path: pathlib.Path, zf: zipfile.ZipFile) -> None:
 
 def check_value_references(path: pathlib.Path, model_description) -> None:
     """InputError when two inputs of the same type share a value reference: setting one would
-    set the other, so one of them could never be given its value (FMPy model description)."""
+    set the other, so one of them could never be given its value (FMPy model description).
+    An FMI 3.0 ``<Alias>`` (FMPy's variable with ``alias`` set) is another name of the same
+    variable, not a second input."""
     seen: dict[tuple[str, int], str] = {}
     for v in model_description.modelVariables:
-        if v.causality != "input":
+        if v.causality != "input" or v.alias is not None:
             continue
         key = (v.type, int(v.valueReference))
         if key in seen:

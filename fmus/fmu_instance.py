@@ -393,6 +393,9 @@ class FmuFile:
             zf.close()
         self._refuse_clocks()
         self.variables = {v.name: v for v in md.modelVariables}
+        #: FMI 3.0 ``<Alias>`` names -> the name of the variable they name (no element of
+        #: their own: an input set under two names would be set twice)
+        self.aliases = {v.name: v.alias.name for v in md.modelVariables if v.alias is not None}
         self.elements = self._elements()
 
     @property
@@ -468,8 +471,8 @@ class FmuFile:
     def _elements(self) -> dict[str, Element]:
         out: dict[str, Element] = {}
         for v in self.model_description.modelVariables:
-            if v.type not in _ACCESS2 and v.type not in _ACCESS3:
-                continue  # String, Binary: no numeric value
+            if (v.type not in _ACCESS2 and v.type not in _ACCESS3) or v.alias is not None:
+                continue  # String, Binary: no numeric value; an alias: its variable's
             size = int(np.prod(v.shape)) if v.shape else 1
             if size == 1 and not v.shape:
                 out[v.name] = Element(v.name, v, 0, 1)
@@ -495,7 +498,7 @@ class FmuFile:
     def strings(self) -> dict[str, Any]:
         """The scalar String variables by name (read as text, never a numeric element)."""
         return {v.name: v for v in self.model_description.modelVariables
-                if v.type == "String" and not v.shape}
+                if v.type == "String" and not v.shape and v.alias is None}
 
     def exact_values(self, values: Mapping[str, float | bool], what: str,
                      component: str | None = None, at: tuple = ()) -> dict[str, float]:

@@ -148,3 +148,48 @@ def test_ctrl_c_during_a_root_locus_stops_it(tmp_path, delay):
             proc.communicate()
     assert proc.returncode == 1 and "interrupted by SIGINT" in err, err
     assert not (tmp_path / "linearization.json").exists()
+
+
+def aliased_dahlquist(folder: pathlib.Path) -> pathlib.Path:
+    """The hand-written FMI 3.0 Dahlquist FMU (x' = -k x + u, y = x, x0 = 1, k = 1) whose
+    input u has an ``<Alias name="force"/>``, as Dymola writes them."""
+    import zipfile
+
+    import fmi_test_models as T
+    built = T.build(T.MODELS["dahlquist"], 3, folder / "build")
+    path = folder / "aliased.fmu"
+    with zipfile.ZipFile(built) as src, zipfile.ZipFile(path, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                start = text.index('<Float64 name="u"')
+                end = text.index("/>", start)
+                text = text[:end] + '><Alias name="force"/></Float64>' + text[end + 2:]
+                data = text.encode()
+            dst.writestr(item, data)
+    return path
+
+
+def test_an_fmi3_alias_of_an_input_is_the_same_variable(tmp_path):
+    fmu = aliased_dahlquist(tmp_path)
+    scenario = tmp_path / "alias.yaml"
+    scenario.write_text(textwrap.dedent(f"""\
+        name: alias
+        components:
+          plant: {{fmu: {fmu}}}
+        stimuli:
+          drive: {{type: constant, value: 2.0}}
+        connections:
+          - {{from: drive.y, to: plant.u}}
+        experiment: {{stop: 1.0, step: 0.01}}
+        record: [plant.y]
+        """))
+    code, text = cli(["run", scenario, "-o", tmp_path / "out"])
+    assert code == 0, text
+    assert "force" not in text  # no second input (unconnected, holding its start) named
+    signals = recorded(tmp_path / "out")
+    # x' = -x + 2, x(0) = 1: x = 2 - exp(-t) (the FMU's own RK4 at 1 ms)
+    assert np.allclose(signals["plant.y"], 2 - np.exp(-signals["time"]), rtol=0, atol=1e-9)
+    code, text = cli(["check", scenario, "--set", "connections.0.to=plant.force"])
+    assert code == 2 and "'force' is an alias (FMI 3.0 <Alias>) of the variable 'u'" in text

@@ -149,7 +149,9 @@ class FmuSpec(ComponentSpec):
         bad = sorted(set(given) - known)
         if bad:
             variables = self.file.variables
-            present = [f"'{n}' ({variables[n].causality}, {variables[n].variability})"
+            present = [f"'{n}' (an alias of '{self.file.aliases[n]}')" if n in
+                       self.file.aliases else
+                       f"'{n}' ({variables[n].causality}, {variables[n].variability})"
                        for n in bad if n in variables]
             unknown = [n for n in bad if n not in variables]
             problems = ([f"unknown variables {unknown}"] if unknown else []) + \
@@ -159,6 +161,10 @@ class FmuSpec(ComponentSpec):
                              f"{'; and '.join(problems)}; expected one of {sorted(known)}")
 
     def port(self, name: str) -> tuple[str, Port]:
+        if name in self.file.aliases:
+            raise InputError(f"component '{self.name}': '{name}' is an alias (FMI 3.0 <Alias>) "
+                             f"of the variable '{self.file.aliases[name]}' of FMU "
+                             f"'{self.path}'; write '{self.file.aliases[name]}'")
         variable = self.file.variables.get(name)
         if name not in self.input_index and name not in self.output_index and \
                 variable is not None and variable.type in ("String", "Binary"):
