@@ -193,3 +193,30 @@ def test_an_fmi3_alias_of_an_input_is_the_same_variable(tmp_path):
     assert np.allclose(signals["plant.y"], 2 - np.exp(-signals["time"]), rtol=0, atol=1e-9)
     code, text = cli(["check", scenario, "--set", "connections.0.to=plant.force"])
     assert code == 2 and "'force' is an alias (FMI 3.0 <Alias>) of the variable 'u'" in text
+
+
+def test_a_whole_array_parameter_names_its_elements_and_they_work(tmp_path):
+    # the hand-written FMI 3.0 arrays FMU: y[i] = p[i] + u[i mod 2], p of 3, u of 2 (0)
+    import fmi_test_models as T
+    fmu = T.build(T.ARRAYS, 3, tmp_path / "build")
+    scenario = tmp_path / "arrays.yaml"
+    text = textwrap.dedent(f"""\
+        name: arrays
+        components:
+          a: {{fmu: {fmu}, parameters: {{p: [4.0, 5.0, 6.0]}}}}
+        experiment: {{stop: 0.02, step: 0.01}}
+        record: ["a.y[1]", "a.y[2]", "a.y[3]"]
+        """)
+    scenario.write_text(text)
+    code, out = cli(["check", scenario])
+    assert code == 2, out
+    assert "line 3: key 'components.a.parameters.p'" in out
+    assert "named p[1], p[2], ... (1-based, row-major" in out
+    assert "{p[1]: 4.0, p[2]: 5.0, p[3]: 6.0}" in out and "valid number" not in out
+    # as the message says
+    scenario.write_text(text.replace("{p: [4.0, 5.0, 6.0]}",
+                                     '{"p[1]": 4.0, "p[2]": 5.0, "p[3]": 6.0}'))
+    code, out = cli(["run", scenario, "-o", tmp_path / "out", "--quiet"])
+    assert code == 0, out
+    signals = recorded(tmp_path / "out")
+    assert [signals[f"a.y[{k}]"][-1] for k in (1, 2, 3)] == [4.0, 5.0, 6.0]

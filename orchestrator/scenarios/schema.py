@@ -39,6 +39,13 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
+def _flattened(value: Any) -> list:
+    """The items of nested lists in row-major order."""
+    if isinstance(value, (list, tuple)):
+        return [item for part in value for item in _flattened(part)]
+    return [value]
+
+
 class Component(_Strict):
     """A block from the registry (``block`` + ``level``) or an FMU file (``fmu``)."""
 
@@ -70,6 +77,23 @@ class Component(_Strict):
     isolate: bool = Field(False, description="FMU components: run the FMU in a worker process "
                                              "of its own, so that a crash of its native code "
                                              "ends only the run (see orchestrator/stepping/fmu_worker.py)")
+
+    @field_validator("parameters", "start", mode="before")
+    @classmethod
+    def _no_whole_arrays(cls, values: Any) -> Any:
+        """An array (an FMU's array variable) is set element by element, A[1], A[2], ...:
+        a list given for the whole names those elements."""
+        for name, value in (values.items() if isinstance(values, dict) else ()):
+            if isinstance(value, (list, tuple)):
+                flat = _flattened(value)
+                example = ", ".join([f"{name}[{k}]: {v}" for k, v in enumerate(flat[:3], 1)]
+                                    + ["..."] * (len(flat) > 3))
+                raise PydanticCustomError(
+                    "whole_array", "'{name}' is given a whole array; set its elements one by "
+                    "one, named {name}[1], {name}[2], ... (1-based, row-major: for a matrix "
+                    "{name}[1] is row 1 column 1, {name}[2] row 1 column 2, ...), here "
+                    "{example}", {"name": name, "key": name, "example": f"{{{example}}}"})
+        return values
 
     @field_validator("parameters", "start")
     @classmethod
@@ -885,7 +909,8 @@ def _format_validation(exc: ValidationError, sources: SourceMap, located: bool =
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         # pydantic puts union/literal branch names into loc; keep real keys only
         loc = tuple(p for p in loc if not (isinstance(p, str) and p in ("str", "float", "int")))
-        if err["type"] == "bool_number":  # a value of a map, named by the validator
+        if err["type"] in ("bool_number", "whole_array"):  # a value of a map, named by
+            # the validator
             loc += (err["ctx"]["key"],)
         key = ".".join(str(p) for p in loc) or "(top level)"
         msg = err["msg"].removeprefix("Value error, ")  # our validators' own words
