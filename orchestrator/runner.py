@@ -73,7 +73,7 @@ def compute_metric(metric: Metric, result: Any) -> float:
     if kind == "fitted_radius":
         return M.fitted_radius(t, y, np.asarray(result[metric.signal_y]), metric.window)
     if kind == "convergence_time":  # into a band around the final value when a window is set
-        offset = M.final_value(t, y, metric.window) if metric.window else 0.0
+        offset = M.final_mean(t, y, metric.window) if metric.window else 0.0
         return M.convergence_time(t, y - offset, metric.tolerance)
     if kind == "chattering":
         return M.chattering(t, y)
@@ -90,7 +90,9 @@ def compute_metric(metric: Metric, result: Any) -> float:
         return getattr(M, kind)(t, y - (metric.reference or 0.0), metric.start)
     if kind == "fraction_within":
         return M.fraction_within(t, y, metric.band, metric.window)
-    return M.final_value(t, y, metric.window)
+    if kind == "final_mean":
+        return M.final_mean(t, y, metric.window)
+    return M.final_value(t, y)
 
 
 def metric_units(scenario: Scenario, system: System) -> dict[str, str]:

@@ -32,8 +32,8 @@ metrics:
   - {name: peak_error_m, kind: max_abs, signal: path.error}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
   - {name: control_effort, kind: control_effort, signal: controller.yaw_rate_cmd}
-  - {name: final_x_m, kind: final_value, signal: vehicle.x, window: 0.01}
-  - {name: final_y_m, kind: final_value, signal: vehicle.y, window: 0.01}
+  - {name: final_x_m, kind: final_value, signal: vehicle.x}
+  - {name: final_y_m, kind: final_value, signal: vehicle.y}
 matrix:
   metric: tracking_error_mm
   rows:

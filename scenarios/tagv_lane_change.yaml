@@ -20,7 +20,7 @@ metrics:
   - {name: path_iae, kind: iae, signal: path.error}
   - {name: path_rms_after_5s, kind: rms, signal: path.error, start: 5.0}
   - {name: max_path_error, kind: max_abs, signal: path.error}
-  - {name: final_lateral_offset, kind: final_value, signal: path.error, window: 3.0}
+  - {name: final_lateral_offset, kind: final_mean, signal: path.error, window: 3.0}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
 expectations:
   - {metric: max_path_error, max: 0.2, note: "stays within 0.2 m of the lane (0.1 m start offset)"}

@@ -23,7 +23,7 @@ description: >
   over the last 8 s, so it follows the radius without touching the metric.
 thesis: "beyond the thesis (PRODUCT.md 4): robustness sweep over slip x radius x speed (Tables 6.1, 6.2 combined)"
 metrics:
-  - {name: tracking_error_m, kind: final_value, signal: path.error, window: 8.0}
+  - {name: tracking_error_m, kind: final_mean, signal: path.error, window: 8.0}
   - {name: peak_error_m, kind: max_abs, signal: path.error}
   - {name: convergence_time, kind: convergence_time, signal: path.error, tolerance: 0.03}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
@@ -35,6 +35,6 @@ plots:
   - {name: sweep_error, title: "Signed distance to the path (positive outside)", y: [path.error]}
   - {name: sweep_yaw_rate, title: "Yaw-rate command", y: [controller.yaw_rate_cmd]}
 notes:
-  - "Metrics are in m (not mm) because final_value of path.error is used; it equals tracking_error_mm / 1000 of the other TAGV scenarios (distance from the centre (0, R) minus R) without naming the radius."
+  - "Metrics are in m (not mm) because final_mean of path.error (its mean over the last 8 s) is used; it equals tracking_error_mm / 1000 of the other TAGV scenarios (distance from the centre (0, R) minus R) without naming the radius."
   - "The path plot of tagv_circle.yaml is dropped: its circle is drawn for R = 3 m only; the sweep writes its own plots of each metric over the first swept key."
   - "As found: at V = 0.8 m/s the error stays at the mm scale over R = 2-4 m and 0-4 % slip (about +29 mm at 4 %), at V = 1.3 m/s it grows to 0.2-0.36 m outside, because the outer speed loop sits at the 24 V limit (max_voltage = 24): the Table 4.1 motor's back-EMF at the outer track's speed plus the R_a drop of its thrust (kinematic levels' quasi-steady (3.39)) exceed the supply. The sweep shows the drive's speed limit there, not the controller's. (The sweep table has no expectation verdicts; the mm-scale expectation applies when a point is run with smcosim run.)"

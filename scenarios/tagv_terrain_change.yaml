@@ -87,10 +87,10 @@ metrics:
   - {name: tracking_error_mm, kind: tracking_error_mm, signal: vehicle.x, signal_y: vehicle.y,
      radius: 3.0, center: [0.0, 3.0], window: 8.0}
   - {name: peak_error_after_change_m, kind: max_abs, signal: path.error, window: 20.0}
-  - {name: outer_thrust_N, kind: final_value, signal: vehicle.track_R.f, window: 8.0}
-  - {name: inner_thrust_N, kind: final_value, signal: vehicle.track_L.f, window: 8.0}
-  - {name: outer_current_A, kind: final_value, signal: motor_R.pin.i, window: 8.0}
-  - {name: yaw_rate, kind: final_value, signal: vehicle.yaw_rate, window: 8.0}
+  - {name: outer_thrust_N, kind: final_mean, signal: vehicle.track_R.f, window: 8.0}
+  - {name: inner_thrust_N, kind: final_mean, signal: vehicle.track_L.f, window: 8.0}
+  - {name: outer_current_A, kind: final_mean, signal: motor_R.pin.i, window: 8.0}
+  - {name: yaw_rate, kind: final_mean, signal: vehicle.yaw_rate, window: 8.0}
   - {name: chattering, kind: chattering, signal: controller.yaw_rate_cmd}
 matrix:
   metric: tracking_error_mm

@@ -46,7 +46,7 @@ def motor_scenario(folder: pathlib.Path) -> pathlib.Path:
         "experiment": {"stop": 0.15, "step": 2e-4, "record_step": 1e-3, "mode": "compiled",
                        "master": "jacobi"},
         "record": ["motor.flange.w"],
-        "metrics": [{"name": "final_speed", "kind": "final_value", "signal": "motor.flange.w",
+        "metrics": [{"name": "final_speed", "kind": "final_mean", "signal": "motor.flange.w",
                      "window": 0.02}]}))
     return path
 

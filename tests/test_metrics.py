@@ -95,7 +95,7 @@ def test_fitted_radius_of_an_arc_and_windowed_amplitudes():
     decaying = np.exp(-t) * np.sin(5 * t)
     assert metrics.max_abs(t, decaying) == pytest.approx(np.max(np.abs(decaying)))
     assert metrics.max_abs(t, decaying, window=2.0) < 1e-3
-    assert metrics.final_value(t, 2 + decaying, window=2.0) == pytest.approx(2.0, abs=1e-3)
+    assert metrics.final_mean(t, 2 + decaying, window=2.0) == pytest.approx(2.0, abs=1e-3)
 
 
 def test_fraction_within_a_band():

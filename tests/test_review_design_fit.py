@@ -93,7 +93,7 @@ def sled_open_loop(folder: pathlib.Path) -> pathlib.Path:
         "connections": [{"from": "force.y", "to": "plant.f"}],
         "experiment": {"stop": 3.0, "step": 0.001, "mode": "compiled", "master": "jacobi"},
         "record": ["plant.pos", "plant.vel"],
-        "metrics": [{"name": "final_pos", "kind": "final_value", "signal": "plant.pos"}],
+        "metrics": [{"name": "final_pos", "kind": "final_mean", "signal": "plant.pos"}],
     }, sort_keys=False))
     return path
 

@@ -220,3 +220,31 @@ def test_a_whole_array_parameter_names_its_elements_and_they_work(tmp_path):
     assert code == 0, out
     signals = recorded(tmp_path / "out")
     assert [signals[f"a.y[{k}]"][-1] for k in (1, 2, 3)] == [4.0, 5.0, 6.0]
+
+
+def test_final_value_is_the_last_value_and_final_mean_the_windows_mean(tmp_path):
+    # the first-order motor spinning up under 12 V (T = 4 ms): still rising at 10 ms, so
+    # the last value and the mean over the last 10 % differ
+    scenario = tmp_path / "spin.yaml"
+    text = MOTOR.replace("start: {w: 3.0}", "start: {}").replace(
+        "{type: constant, value: 0.0, unit: V}", "{type: constant, value: 12.0, unit: V}") + \
+        textwrap.dedent("""\
+        metrics:
+          - {name: w_end, kind: final_value, signal: motor.flange.w}
+          - {name: w_mean, kind: final_mean, signal: motor.flange.w}
+        """)
+    scenario.write_text(text)
+    code, out = cli(["run", scenario, "-o", tmp_path / "out", "--quiet"])
+    assert code == 0, out
+    import json
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["cases"][0]["metrics"]
+    signals = recorded(tmp_path / "out")
+    t, w = signals["time"], signals["motor.flange.w"]
+    assert metrics["w_end"] == w[-1]
+    assert metrics["w_mean"] == pytest.approx(np.mean(w[t >= 0.009 - 1e-12]), rel=1e-12)
+    assert metrics["w_mean"] < 0.99 * metrics["w_end"]
+    # a window on final_value is a mean asked for under the wrong name
+    scenario.write_text(text.replace("signal: motor.flange.w}", "signal: motor.flange.w, "
+                                     "window: 0.002}", 1))
+    code, out = cli(["check", scenario])
+    assert code == 2 and "key 'metrics.0'" in out and "write kind: final_mean" in out, out

@@ -30,7 +30,7 @@ MOTOR = textwrap.dedent("""\
     experiment: {stop: 0.05, step: 2.0e-4, record_step: 1.0e-3, mode: compiled, master: jacobi}
     record: [motor.flange.w]
     metrics:
-      - {name: final_speed, kind: final_value, signal: motor.flange.w, window: 0.02}
+      - {name: final_speed, kind: final_mean, signal: motor.flange.w, window: 0.02}
       - {name: settle, kind: settling_time, signal: motor.flange.w, reference: 10000}
     """)
 MOTOR_LINE = 3  # the line of 'motor:' (components.motor)
@@ -212,7 +212,7 @@ def test_fitted_yaml_keeps_a_set_library_when_the_folders_move(tmp_path):
         "connections": [{"from": "force.y", "to": "plant.f"}],
         "experiment": {"stop": 3.0, "step": 0.001, "mode": "compiled", "master": "jacobi"},
         "record": ["plant.pos"],
-        "metrics": [{"name": "final_pos", "kind": "final_value", "signal": "plant.pos"}]},
+        "metrics": [{"name": "final_pos", "kind": "final_mean", "signal": "plant.pos"}]},
         sort_keys=False))
     done = smcosim("fit", str(work / "a" / "sled.yaml"), "--set", "libraries=[blocks.yaml]",
                    "--param", "components.plant.parameters.k_s=10:100",

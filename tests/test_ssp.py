@@ -27,7 +27,7 @@ SCENARIO = {
                     {"from": "supply.y", "to": "motor_b.pin.v", "scale": 0.5, "delay": 0.01}],
     "experiment": {"stop": 0.15, "step": 0.001},
     "record": ["motor_a.flange.w", "motor_b.flange.w", "motor_b.pin.v"],
-    "metrics": [{"name": "w_a", "kind": "final_value", "signal": "motor_a.flange.w",
+    "metrics": [{"name": "w_a", "kind": "final_mean", "signal": "motor_a.flange.w",
                  "window": 0.005}],
 }
 

@@ -22,7 +22,7 @@ SCENARIO = {
     "connections": [{"from": "supply.y", "to": "motor.pin.v"}],
     "experiment": {"stop": 0.15, "step": 0.001},
     "record": ["motor.flange.w"],
-    "metrics": [{"name": "w_final", "kind": "final_value", "signal": "motor.flange.w",
+    "metrics": [{"name": "w_final", "kind": "final_mean", "signal": "motor.flange.w",
                  "window": 0.005}],
 }
 V_KEY, B_KEY = "stimuli.supply.value", "components.motor.parameters.b"

@@ -153,7 +153,7 @@ def vehicle(start: dict) -> dict:
         "connections": [{"from": "v.y", "to": "vehicle.track_R.v"},
                         {"from": "v.y", "to": "vehicle.track_L.v"}],
         "experiment": {"stop": 2.0, "step": 0.01, "mode": "compiled"},
-        "metrics": [{"name": "y_end", "kind": "final_value", "signal": "vehicle.y",
+        "metrics": [{"name": "y_end", "kind": "final_mean", "signal": "vehicle.y",
                      "window": 0.001}],
     }
 

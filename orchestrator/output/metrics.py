@@ -14,7 +14,9 @@ Definitions (stated so the numbers can be checked by hand):
 * chattering: total variation of the control signal per second, TV(u)/T, in units of u per s;
 * control effort: integral of |u| dt; energy: integral of u*v dt (or u^2 dt without v);
 * fitted radius: least-squares circle through the (x, y) path over the final window (Kasa fit);
-* max_abs / final_value: max |y| and mean y over the final window;
+* max_abs: max |y| (over the final window when one is given);
+* final_value: the last value of y (the end of the run); final_mean: the mean of y over the
+  final window (default: the last 10 % of the run), for a signal that ripples or chatters;
 * max_deviation: max |y - reference| from a start time on (disturbance rejection);
 * fraction_within: share of the time of the final window (default: the last 10 % of the run)
   with |y| <= band, band in the unit of y (e.g. the time a sliding variable spends inside its
@@ -135,7 +137,12 @@ def max_abs(t: np.ndarray, y: np.ndarray, window: float | None = None) -> float:
     return float(np.max(np.abs(y[mask])))
 
 
-def final_value(t: np.ndarray, y: np.ndarray, window: float | None = None) -> float:
+def final_value(t: np.ndarray, y: np.ndarray) -> float:
+    """The last value of y (at the end of the run)."""
+    return float(y[-1])
+
+
+def final_mean(t: np.ndarray, y: np.ndarray, window: float | None = None) -> float:
     """Mean of y over the final ``window`` s (default: last 10 % of the run)."""
     return float(np.mean(y[_final(t, window)]))
 

@@ -273,7 +273,8 @@ class Metric(_Strict):
     name: str = Field(..., pattern=NAME)
     kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
                   "tracking_error_mm", "convergence_time", "chattering", "control_effort",
-                  "energy", "final_value", "max_abs", "fitted_radius", "fraction_within",
+                  "energy", "final_value", "final_mean", "max_abs", "fitted_radius",
+                  "fraction_within",
                   "max_deviation", "iae", "ise", "itae", "rms"]
     signal: str
     reference: float | None = Field(None, description="reference value; iae/ise/itae/rms: "
@@ -291,6 +292,10 @@ class Metric(_Strict):
 
     @model_validator(mode="after")
     def _band(self) -> "Metric":
+        if self.kind == "final_value" and self.window is not None:
+            raise ValueError("final_value is the last value of the signal and takes no "
+                             "'window'; for the mean over the final window write kind: "
+                             "final_mean")
         if self.kind != "fraction_within":
             if self.band is not None:
                 raise ValueError(f"'band' belongs to kind fraction_within, not {self.kind}")
