@@ -248,3 +248,20 @@ def test_final_value_is_the_last_value_and_final_mean_the_windows_mean(tmp_path)
                                      "window: 0.002}", 1))
     code, out = cli(["check", scenario])
     assert code == 2 and "key 'metrics.0'" in out and "write kind: final_mean" in out, out
+
+
+def test_tune_names_the_constraint_it_could_not_meet_and_its_best_value(tmp_path):
+    # the motor's steady speed K_T v / (R_a b + K_T K_b) is at most 12 * 0.041 / (0.47e-3 +
+    # 0.041^2) = 228 rad/s over b >= 1e-3: 1000 rad/s is out of reach
+    import json
+
+    from test_calibration import motor_scenario, smcosim
+    done = smcosim("tune", str(motor_scenario(tmp_path)), "--param",
+                   "components.motor.parameters.b=1e-3:0.05", "--objective", "final_speed",
+                   "--constraint", "final_speed>=1000", "--max-iterations", "4", "-o", "out",
+                   "--quiet", cwd=tmp_path)
+    assert done.returncode == 1, done.stderr
+    (constraint,) = json.loads((tmp_path / "out" / "tune.json").read_text())["constraints"]
+    assert not constraint["met"] and constraint["best"] < 12 * 0.041 / (0.47e-3 + 0.041**2)
+    assert (f"tune: constraint final_speed >= 1000 rad/s could not be met: the best point "
+            f"found gives {constraint['best']:.6g} rad/s") in done.stderr

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from orchestrator.calibration import design_start, make_problem, parse_param
 from orchestrator.commands.fit import add_search_arguments, search
@@ -38,4 +39,16 @@ def run(args: argparse.Namespace) -> int:
                            start_source=source if start else None, set_texts=args.overrides,
                            files=sources.files())
     outcome = search(args, problem, "tune")
-    return 0 if all(c["met"] for c in outcome.summary["constraints"]) else 1
+    unmet = [c for c in outcome.summary["constraints"] if not c["met"]]
+    for c in unmet:
+        print(f"tune: constraint {unmet_text(c)}", file=sys.stderr)
+    return 1 if unmet else 0
+
+
+def unmet_text(constraint: dict) -> str:
+    """What a constraint of tune.json asked and the closest the search came to it."""
+    unit = f" {constraint['unit']}" if constraint["unit"] not in ("", "1") else ""
+    return (f"{constraint['quantity']} {constraint['relation']} {constraint['limit']:g}{unit} "
+            f"could not be met: the best point found gives {constraint['best']:.6g}{unit} "
+            f"(the start {constraint['start']:.6g}{unit}); the limit may be out of reach "
+            f"within the --param ranges")
