@@ -57,6 +57,7 @@ _ORIGIN: dict[tuple[str, str], str] = {}
 _LIBRARIES: dict[pathlib.Path, list[str]] = {}  # loaded library file -> blocks it defined
 _LOADED = False
 _PACKAGES_LOADED = False
+_BROKEN_PACKAGES: list[str] = []  # why each installed package that failed to load failed
 _current_origin = BUILT_IN
 
 
@@ -235,7 +236,9 @@ def _check_library(names: list[str], where: str) -> None:
 
 
 def _load_packages() -> None:
-    """Import the modules installed packages declare in the ``smcosim.blocks`` group."""
+    """Import the modules installed packages declare in the ``smcosim.blocks`` group; one
+    that fails registers nothing and is kept with its error (:func:`broken_packages`), the
+    others still load."""
     global _PACKAGES_LOADED
     if _PACKAGES_LOADED:
         return
@@ -249,13 +252,20 @@ def _load_packages() -> None:
                 ep.load()
                 _check_library(sorted({b for b, _ in set(_ORIGIN) - before}), label)
         except InputError as exc:
-            raise InputError(f"installed {label} (entry point '{ep.name}' = '{ep.value}' in "
-                             f"group {ENTRY_POINT_GROUP}): {exc}") from None
+            _BROKEN_PACKAGES.append(f"installed {label} (entry point '{ep.name}' = "
+                                    f"'{ep.value}' in group {ENTRY_POINT_GROUP}): {exc}")
         except Exception as exc:  # noqa: BLE001 - a broken third-party package
-            raise InputError(f"installed {label} (entry point '{ep.name}' = '{ep.value}' in "
-                             f"group {ENTRY_POINT_GROUP}): importing it raised "
-                             f"{type(exc).__name__}: {exc}; fix or uninstall the package")\
-                from None
+            _BROKEN_PACKAGES.append(f"installed {label} (entry point '{ep.name}' = "
+                                    f"'{ep.value}' in group {ENTRY_POINT_GROUP}): importing it "
+                                    f"raised {type(exc).__name__}: {exc}; fix or uninstall "
+                                    f"the package")
+
+
+def broken_packages() -> list[str]:
+    """One message per installed block package that failed to load (its blocks are not in
+    the registry)."""
+    _load_packages()
+    return list(_BROKEN_PACKAGES)
 
 
 def _load() -> None:
@@ -279,9 +289,11 @@ def levels(block: str) -> list[str]:
     if block not in _FACTORIES:
         _load_packages()
     if block not in _FACTORIES:
+        broken = "".join(f"; not loaded: {b}" for b in _BROKEN_PACKAGES)
         raise UnknownBlockError(f"unknown block '{block}'; known blocks: {', '.join(blocks())}"
                                 f" (a block of your own needs its file in the scenario's "
-                                f"'libraries:' list, or --library FILE on the command line)")
+                                f"'libraries:' list, or --library FILE on the command line)"
+                                f"{broken}")
     return list(_FACTORIES[block])
 
 

@@ -265,3 +265,36 @@ def test_tune_names_the_constraint_it_could_not_meet_and_its_best_value(tmp_path
     assert not constraint["met"] and constraint["best"] < 12 * 0.041 / (0.47e-3 + 0.041**2)
     assert (f"tune: constraint final_speed >= 1000 rad/s could not be met: the best point "
             f"found gives {constraint['best']:.6g} rad/s") in done.stderr
+
+
+def test_one_broken_block_package_does_not_hide_the_others(tmp_path):
+    from test_user_blocks import smcosim
+    site = tmp_path / "site"
+    packages = {"good_pkg": textwrap.dedent('''\
+        from models import BlockBuilder, register
+
+        @register("gain_stage", "ideal")
+        def ideal():
+            b = BlockBuilder("gain_stage", "ideal", "y = k u")
+            k = b.parameter("k", "1", 2.0, "gain")
+            u = b.input("u", "V", 0.0, "input")
+            b.output("y", "V", k * u, "output")
+            return b.build()
+        '''), "broken_pkg": "raise RuntimeError('half installed')\n"}
+    for name, source in packages.items():
+        (site / name).mkdir(parents=True)
+        (site / name / "__init__.py").write_text(source)
+        info = site / f"{name}-1.0.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
+        (info / "entry_points.txt").write_text(f"[smcosim.blocks]\n{name} = {name}\n")
+    path = f"{ROOT}{os.pathsep}{site}"
+    done = smcosim("blocks", pythonpath=path)
+    assert done.returncode == 0, done.stderr
+    assert "gain_stage / ideal [package good_pkg]" in done.stdout and "dc_motor / " in done.stdout
+    assert "package broken_pkg" in done.stderr and "RuntimeError: half installed" in done.stderr
+    done = smcosim("blocks", "--json", pythonpath=path)
+    assert done.returncode == 0 and "gain_stage" in done.stdout, done.stderr
+    done = smcosim("blocks", "crane", pythonpath=path)  # perhaps the broken package's block
+    assert done.returncode == 2 and "unknown block 'crane'" in done.stderr
+    assert "not loaded: installed package broken_pkg" in done.stderr

@@ -260,8 +260,8 @@ def test_installed_package_blocks_come_through_the_entry_point_group(tmp_path):
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)[0]["origin"] == "package crane-pkg"
     (site / "crane_pkg" / "__init__.py").write_text("raise RuntimeError('broken install')\n")
-    done = smcosim("blocks", pythonpath=path)
-    assert done.returncode == 2
+    done = smcosim("blocks", pythonpath=path)  # named; the built-in blocks still listed
+    assert done.returncode == 0 and "dc_motor / " in done.stdout, done.stderr
     assert "package crane-pkg" in done.stderr and "broken install" in done.stderr
 
 

@@ -8,6 +8,7 @@ units; connectors; the sample period. ``--json`` prints the same as a list of ob
 from __future__ import annotations
 
 import argparse
+import sys
 
 from models import registry, strict_json
 from models.errors import InputError
@@ -80,9 +81,12 @@ def _detail(e: dict) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the catalogue as text or JSON."""
+    """Print the catalogue as text or JSON (an installed package that fails to load is
+    named with its error on stderr; the others are listed)."""
     for library in args.library:
         registry.load_library(library)
+    for broken in registry.broken_packages():
+        print(f"warning: {broken} (its blocks are not listed)", file=sys.stderr)
     entries = catalogue_entries(args.block)
     if args.json:
         print(strict_json.dumps(entries))
