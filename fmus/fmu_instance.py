@@ -443,19 +443,23 @@ class FmuFile:
             return ElementTree.fromstring(zf.read("modelDescription.xml"))
 
     def _read(self, validate: bool) -> ModelDescription:
+        """The model description, strictly validated; with ``validate`` False one that fails
+        the check is read as it is (a warning). ``validate: false`` is suggested only when
+        the description can be read without the check."""
         try:
             return read_model_description(str(self.path), validate=True)
         except Exception as exc:  # noqa: BLE001 - FMPy raises several kinds
             message = " ".join(str(exc).split())
-            if validate:
-                raise InputError(f"FMU '{self.path}': invalid modelDescription.xml: {message} "
-                                 f"(to run an FMU that loads despite this, set validate: "
-                                 f"false on its component)") from None
         try:
             md = read_model_description(str(self.path), validate=False)
         except Exception as exc:  # noqa: BLE001
-            raise InputError(f"FMU '{self.path}': modelDescription.xml cannot be read even "
-                             f"without validation: {' '.join(str(exc).split())}") from None
+            raise InputError(f"FMU '{self.path}': modelDescription.xml cannot be read "
+                             f"(also not without validation): {' '.join(str(exc).split())}"
+                             ) from None
+        if validate:
+            raise InputError(f"FMU '{self.path}': invalid modelDescription.xml: {message} "
+                             f"(to run an FMU that loads despite this, set validate: false "
+                             f"on its component)")
         self.warnings.append(f"FMU '{self.path}': model description validation failed "
                              f"({message}); running it anyway (validate: false)")
         return md

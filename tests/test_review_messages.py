@@ -150,25 +150,30 @@ def test_ctrl_c_during_a_root_locus_stops_it(tmp_path, delay):
     assert not (tmp_path / "linearization.json").exists()
 
 
-def aliased_dahlquist(folder: pathlib.Path) -> pathlib.Path:
-    """The hand-written FMI 3.0 Dahlquist FMU (x' = -k x + u, y = x, x0 = 1, k = 1) whose
-    input u has an ``<Alias name="force"/>``, as Dymola writes them."""
+def dahlquist(folder: pathlib.Path, name: str, edit) -> pathlib.Path:
+    """The hand-written FMI 3.0 Dahlquist FMU (x' = -k x + u, y = x, x0 = 1, k = 1) as
+    ``name``.fmu with its modelDescription.xml passed through ``edit`` (text -> text)."""
     import zipfile
 
     import fmi_test_models as T
     built = T.build(T.MODELS["dahlquist"], 3, folder / "build")
-    path = folder / "aliased.fmu"
+    path = folder / f"{name}.fmu"
     with zipfile.ZipFile(built) as src, zipfile.ZipFile(path, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
             if item.filename == "modelDescription.xml":
-                text = data.decode()
-                start = text.index('<Float64 name="u"')
-                end = text.index("/>", start)
-                text = text[:end] + '><Alias name="force"/></Float64>' + text[end + 2:]
-                data = text.encode()
+                data = edit(data.decode()).encode()
             dst.writestr(item, data)
     return path
+
+
+def aliased_dahlquist(folder: pathlib.Path) -> pathlib.Path:
+    """The Dahlquist FMU whose input u has an ``<Alias name="force"/>``, as Dymola writes
+    them."""
+    def alias(text: str) -> str:
+        end = text.index("/>", text.index('<Float64 name="u"'))
+        return text[:end] + '><Alias name="force"/></Float64>' + text[end + 2:]
+    return dahlquist(folder, "aliased", alias)
 
 
 def test_an_fmi3_alias_of_an_input_is_the_same_variable(tmp_path):
@@ -298,3 +303,19 @@ def test_one_broken_block_package_does_not_hide_the_others(tmp_path):
     done = smcosim("blocks", "crane", pythonpath=path)  # perhaps the broken package's block
     assert done.returncode == 2 and "unknown block 'crane'" in done.stderr
     assert "not loaded: installed package broken_pkg" in done.stderr
+
+
+def test_validate_false_is_suggested_only_when_it_would_help(tmp_path):
+    broken = dahlquist(tmp_path, "broken", lambda text: text[:len(text) // 2])  # cut XML
+    strict = dahlquist(tmp_path, "strict", lambda text: text.replace(  # fails the check only
+        'unit="1/s"', 'unit="furlong/s"'))
+    words = {}
+    for fmu in (broken, strict):
+        scenario = tmp_path / f"{fmu.stem}.yaml"
+        scenario.write_text(f"name: f\ncomponents:\n  d: {{fmu: {fmu}}}\n"
+                            f"experiment: {{stop: 0.1, step: 0.01}}\n")
+        code, words[fmu.stem] = cli(["check", scenario])
+        assert code == 2 and "line 3: key 'components.d'" in words[fmu.stem], words[fmu.stem]
+    assert "cannot be read" in words["broken"] and "validate: false" not in words["broken"]
+    assert "invalid modelDescription.xml" in words["strict"]
+    assert "set validate: false" in words["strict"]
