@@ -39,7 +39,8 @@ from orchestrator.output.recording import Recorder
 from orchestrator.output.result import Result
 from orchestrator.output.report import CaseOutcome, Provenance, evaluate_expectations, \
     stale_mentions, write_report
-from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, cases, load_scenario
+from orchestrator.scenarios.schema import Metric, Scenario, SourceMap, case_sources, cases, \
+    load_scenario
 from orchestrator.stepping.stability import stability_warnings
 from orchestrator.system import System, split_address
 
@@ -280,7 +281,8 @@ def run_scenario(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     first; a failed case's message goes to stderr as soon as it fails. ``overrides`` are the
     ``--set`` texts the scenario was loaded with (listed in the report). The run holds the
     lock of ``out`` (:class:`orchestrator.output.outputs.OutputLock`)."""
-    built = [(row, col, case, build_system(case, sources, folder))  # every case valid first
+    built = [(row, col, case, build_system(case, case_sources(sources, scenario, row, col),
+                                           folder))  # every case valid first
              for row, col, case in cases(scenario)]
     folders: dict[str, str] = {}
     for row, col, _, _ in built:  # one results folder per case: labels must not collide

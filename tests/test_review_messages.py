@@ -319,3 +319,45 @@ def test_validate_false_is_suggested_only_when_it_would_help(tmp_path):
     assert "cannot be read" in words["broken"] and "validate: false" not in words["broken"]
     assert "invalid modelDescription.xml" in words["strict"]
     assert "set validate: false" in words["strict"]
+
+
+def test_errors_of_set_values_and_matrix_rows_name_them(tmp_path):
+    scenario = tmp_path / "motor.yaml"
+    scenario.write_text(MOTOR)
+    for value, words in (("abc", "Input should be a valid number, got 'abc'"),
+                         ("-2", "'J' = -2 must be > 0")):  # schema / the block's range
+        code, text = cli(["check", scenario, "--set", f"components.motor.parameters.J={value}"])
+        assert code == 2 and words in text, text
+        assert f"{scenario}: --set components.motor.parameters.J={value}: key " in text
+        assert "line " not in text and "valid boolean" not in text
+    scenario.write_text(MOTOR + textwrap.dedent("""\
+        matrix:
+          rows:
+            light: {components.motor.parameters.J: 1.0e-5}
+            heavy: {components.motor.parameters.Jx: 2.0}
+        """))
+    row = MOTOR.count("\n") + 4  # the line of 'heavy:'
+    code, text = cli(["check", scenario])
+    assert code == 2 and f"{scenario}: line {row}: matrix.rows.heavy: key 'components.motor'" \
+        in text and "named 'Jx'" in text, text
+
+
+@pytest.mark.parametrize("setting, hint", [
+    ("components.motor.paramters.J=1", "unknown key 'paramters' (did you mean 'parameters'?)"),
+    ("stimuli.voltage.vaule=3", "unknown key 'vaule' (did you mean 'value'?)"),
+    ("stimuli.voltage.type=stepp", "got 'stepp' (did you mean 'step'?)"),
+    ("connections.0.form=voltage.y", "unknown key 'form' (did you mean 'from'?)"),
+    ("experiment.stpo=3", "unknown key 'stpo' (did you mean 'stop'?)"),
+    ("experiment.mode=compild", "got 'compild' (did you mean 'compiled'?)"),
+    ("recrod=[motor.flange.w]", "unknown key 'recrod' (did you mean 'record'?)"),
+    ("metrics=[{name: a, kind: final_valu, signal: motor.flange.w}]",
+     "got 'final_valu' (did you mean 'final_value'?)"),
+    ("plots=[{name: a, y: [motor.flange.w], titel: x}]", "unknown key 'titel' (did you mean "
+                                                         "'title'?)"),
+])
+def test_typos_in_every_section_get_a_did_you_mean(tmp_path, setting, hint):
+    scenario = tmp_path / "motor.yaml"
+    scenario.write_text(MOTOR)
+    code, text = cli(["check", scenario, "--set", setting])
+    assert code == 2 and hint in text and f"--set {setting}: key" in text, text
+    assert text.count("\n") == 1 and "Traceback" not in text  # one paragraph

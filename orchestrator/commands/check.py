@@ -6,7 +6,7 @@ import sys
 
 from orchestrator.scenarios.build import build_system, scenario_warnings
 from orchestrator.commands.scenario_args import add_scenario_arguments, load_from_args
-from orchestrator.scenarios.schema import cases
+from orchestrator.scenarios.schema import case_sources, cases
 
 HELP = "validate a scenario without running it (exit 0 valid, 2 invalid)"
 
@@ -21,8 +21,8 @@ def run(args: argparse.Namespace) -> int:
     scenario, sources, folder = load_from_args(args)
     expanded = cases(scenario)
     warnings: list[str] = []
-    for _, _, case in expanded:
-        system = build_system(case, sources, folder)
+    for row, col, case in expanded:
+        system = build_system(case, case_sources(sources, scenario, row, col), folder)
         warnings += scenario_warnings(case, system)
     for text in dict.fromkeys(warnings):
         print(f"warning: {text}", file=sys.stderr)

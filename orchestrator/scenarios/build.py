@@ -29,10 +29,7 @@ def located(sources: SourceMap, path: tuple) -> Iterator[None]:
     except (InputError, UnitError) as exc:
         key = getattr(exc, "key", None)  # a location of its own (a tuple) or a finer one
         path = key if isinstance(key, tuple) else path + (key,) if key else path
-        file, line = sources.locate(path)
-        where = f"{file}: line {line}" if line else file
-        key = ".".join(str(p) for p in path)
-        raise InputError(f"{where}: key '{key}': {exc}") from None
+        raise InputError(f"{sources.where(path, str(exc))}: {exc}") from None
 
 
 def build_system(scenario: Scenario, sources: SourceMap | None = None,

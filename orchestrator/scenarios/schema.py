@@ -13,9 +13,12 @@ scalars are replaced); ``--set path.to.key=value`` overrides any value after mer
 from __future__ import annotations
 
 import copy
+import difflib
 import os
 import pathlib
 import re
+import types
+import typing
 from typing import Annotated, Any, Literal, Sequence
 
 import yaml
@@ -577,6 +580,29 @@ class SourceMap:
 
     def __init__(self) -> None:
         self._docs: list[tuple[str, yaml.Node]] = []
+        #: (dotted key, the place to blame): values a --set or a matrix case gave
+        self._overrides: list[tuple[str, str]] = []
+
+    def overridden(self, key: str, blame: str) -> "SourceMap":
+        """A copy that blames the value at the dotted ``key`` (and errors of the keys around
+        it) on ``blame`` (e.g. "--set a.b=1") instead of a line of the files."""
+        copied = copy.copy(self)
+        copied._overrides = [(key, blame)] + self._overrides
+        return copied
+
+    def where(self, path: tuple, message: str | None = None) -> str:
+        """"FILE: line N: key 'a.b'" of a key path; a value a --set or a matrix case gave is
+        blamed on that instead: at or below ``path``, or above it (None: any; else when the
+        error ``message`` quotes its name: components.m.parameters.J for an error of
+        components.m naming 'J')."""
+        key = ".".join(str(p) for p in path) or "(top level)"
+        for given, blame in self._overrides:
+            names = [given[i + 1:] for i in range(len(key), len(given)) if given[i] == "."]
+            if key == given or key.startswith(given + ".") or given.startswith(key + ".") and (
+                    message is None or any(f"'{n}'" in message for n in names)):
+                return f"{blame}: key '{key}'"
+        file, line = self.locate(path)
+        return f"{file}: line {line}: key '{key}'" if line else f"{file}: key '{key}'"
 
     def add(self, file: str, node: yaml.Node | None) -> None:
         """Register a document (None: an empty one, still named in messages); later ones take
@@ -909,31 +935,77 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
 def _format_validation(exc: ValidationError, sources: SourceMap, located: bool = True) -> str:
     """The first five errors as 'file: line N: key 'a.b': problem' (without the file and
     line when ``located`` is False: the data do not come from a file)."""
-    parts = []
-    for err in exc.errors()[:5]:
+    parts: dict[str, str] = {}  # one message per key (a union's branches fail together)
+    for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         # pydantic puts union/literal branch names into loc; keep real keys only
         loc = tuple(p for p in loc if not (isinstance(p, str) and p in ("str", "float", "int")))
+        if err["type"] in ("bool_type", "bool_parsing") and loc[-1:] == ("bool",):
+            loc = loc[:-1]  # the bool branch of float | bool
         if err["type"] in ("bool_number", "whole_array"):  # a value of a map, named by
             # the validator
             loc += (err["ctx"]["key"],)
         key = ".".join(str(p) for p in loc) or "(top level)"
+        if key in parts:
+            continue
         msg = err["msg"].removeprefix("Value error, ")  # our validators' own words
         if err["type"] == "extra_forbidden":
-            msg = "unknown key (not part of the scenario schema)"
+            msg = f"unknown key '{loc[-1]}'{_did_you_mean(str(loc[-1]), _keys_at(loc[:-1]))}"
+        elif err["type"] == "literal_error":
+            choices = re.findall(r"'([^']*)'", err["ctx"]["expected"])
+            msg += f", got {err['input']!r}{_did_you_mean(str(err['input']), choices, False)}"
         elif err["type"] == "missing":
             msg = "required key is missing"
         elif err["type"].endswith("_type") and isinstance(err.get("input"), (str, bool)):
             msg += f", got {err['input']!r} (write numbers unquoted, e.g. 110 or 1e-3)" \
                 if err["type"] in ("float_type", "int_type") else f", got {err['input']!r}"
-        if located:
-            file, line = sources.locate(loc)
-            where = f"{file}: line {line}: " if line else f"{file}: "
-        else:
-            where = ""
-        parts.append(f"{where}key '{key}': {msg}")
-    more = len(exc.errors()) - 5
-    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+        # (a schema error above a --set key is of the map the --set made)
+        parts[key] = f"{sources.where(loc) if located else f'key {key!r}'}: {msg}"
+    more = len(parts) - 5
+    return "; ".join(list(parts.values())[:5]) + (f"; and {more} more" if more > 0 else "")
+
+
+def _did_you_mean(given: str, choices: Sequence[str], listed: bool = True) -> str:
+    """" (did you mean 'x'?)" for the closest of ``choices``, and with ``listed`` the
+    choices themselves ("; expected one of ...")."""
+    close = difflib.get_close_matches(given, choices, n=1, cutoff=0.6)
+    text = f" (did you mean '{close[0]}'?)" if close else ""
+    return text + (f"; expected one of: {', '.join(choices)}" if listed and choices else "")
+
+
+def _keys_at(path: tuple) -> list[str]:
+    """The keys the schema allows in the mapping at ``path`` of a scenario (by alias; []
+    where the keys are free names, e.g. components)."""
+    annotation: Any = Scenario
+    for part in path:
+        annotation = _inner(annotation, part)
+    model = _inner(annotation, None)
+    return [f.alias or name for name, f in model.model_fields.items()] \
+        if isinstance(model, type) and issubclass(model, BaseModel) else []
+
+
+def _inner(annotation: Any, part: Any) -> Any:
+    """The type one key ``part`` into ``annotation`` (a model's field, a map's value or a
+    list's item; ``part`` None: the model behind Optional/Annotated), or None."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is Annotated:
+        return _inner(args[0], part)
+    if origin in (typing.Union, types.UnionType):
+        found = [t for t in (_inner(a, part) for a in args if a is not type(None)) if t]
+        return found[0] if found else None
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        if part is None:
+            return annotation
+        field = next((f for name, f in annotation.model_fields.items()
+                      if part in (name, f.alias)), None)
+        return field.annotation if field is not None else None
+    if part is None:
+        return None
+    if origin is dict:
+        return args[1]
+    if origin in (list, tuple, Sequence):
+        return args[0]
+    return None
 
 
 def load_scenario(path: str | pathlib.Path, overrides: list[str] | None = None,
@@ -952,6 +1024,7 @@ def load_scenario(path: str | pathlib.Path, overrides: list[str] | None = None,
             set_path(data, segments, value)
         except InputError as exc:
             raise InputError(f"{path}: {exc}") from None
+        sources = sources.overridden(".".join(segments), f"{path}: --set {text}")
     _resolve_libraries(data, path.resolve().parent)
     try:
         scenario = Scenario.model_validate(data)
@@ -1098,6 +1171,20 @@ def _blame_row(scenario: Scenario, row: dict, column: dict) -> bool:
 
 
 Case = tuple[str, str, Scenario]
+
+
+def case_sources(sources: SourceMap, scenario: Scenario, row: str, col: str) -> SourceMap:
+    """``sources`` for the case (``row``, ``col``): errors of the values its matrix row and
+    column set are blamed on ``matrix.rows.<row>`` / ``matrix.columns.<col>``."""
+    if scenario.matrix is None:
+        return sources
+    for part, label in (("rows", row), ("columns", col)):
+        file, line = sources.locate(("matrix", part, label))
+        blame = f"{file}: line {line}: matrix.{part}.{label}" if line else \
+            f"{file}: matrix.{part}.{label}"
+        for key in getattr(scenario.matrix, part).get(label, {}):
+            sources = sources.overridden(key, blame)
+    return sources
 
 
 def cases(scenario: Scenario) -> list[Case]:
