@@ -66,7 +66,8 @@ def test_a_fractional_integer_parameter_is_refused_not_rounded(tmp_path, fmus, v
         code, text = cli(command)
         assert code == 2, text
         given = "1.5" if "--set" in command else "2.5"
-        assert f"stair.yaml: line 3: key 'components.s.parameters.last': FMU '{fmu}' (s): " \
+        where = "--set components.s.parameters.last=1.5" if "--set" in command else "line 3"
+        assert f"stair.yaml: {where}: key 'components.s.parameters.last': FMU '{fmu}' (s): " \
                f"parameters 'last' ({kind} parameter of the FMU): {given} is not a whole " \
                f"number, which {kind} values are (a given value is not rounded)" in text, text
     assert not (tmp_path / "o1" / "results").exists()

@@ -218,6 +218,7 @@ def test_an_integer_fmu_value_out_of_range_in_the_scenario_is_refused_by_check(t
         code, _, err = cli(*command[:1], str(scenario), *command[1:],
                            "--set", "components.d.start.n=3e10")
         assert code == 2, err
-        assert "line 3: key 'components.d.start.n'" in err and "start 'n' (Integer input of " \
+        assert "--set components.d.start.n=3e10: key 'components.d.start.n'" in err and \
+            "start 'n' (Integer input of " \
             "the FMU): 30000000000.0 is out of the range [-2147483648, 2147483647] of " \
             "Integer" in err, err
