@@ -12,6 +12,7 @@ scalars are replaced); ``--set path.to.key=value`` overrides any value after mer
 """
 from __future__ import annotations
 
+import collections.abc
 import copy
 import difflib
 import os
@@ -277,8 +278,7 @@ class Metric(_Strict):
     kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
                   "tracking_error_mm", "convergence_time", "chattering", "control_effort",
                   "energy", "final_value", "final_mean", "max_abs", "fitted_radius",
-                  "fraction_within",
-                  "max_deviation", "iae", "ise", "itae", "rms"]
+                  "fraction_within", "max_deviation", "iae", "ise", "itae", "rms"]
     signal: str
     reference: float | None = Field(None, description="reference value; iae/ise/itae/rms: "
                                                       "error = signal - reference (default 0)")
@@ -598,8 +598,10 @@ class SourceMap:
         key = ".".join(str(p) for p in path) or "(top level)"
         for given, blame in self._overrides:
             names = [given[i + 1:] for i in range(len(key), len(given)) if given[i] == "."]
-            if key == given or key.startswith(given + ".") or given.startswith(key + ".") and (
-                    message is None or any(f"'{n}'" in message for n in names)):
+            below = key == given or key.startswith(given + ".")
+            above = given.startswith(key + ".") and (
+                message is None or any(f"'{n}'" in message for n in names))
+            if below or above:
                 return f"{blame}: key '{key}'"
         file, line = self.locate(path)
         return f"{file}: line {line}: key '{key}'" if line else f"{file}: key '{key}'"
@@ -1003,7 +1005,7 @@ def _inner(annotation: Any, part: Any) -> Any:
         return None
     if origin is dict:
         return args[1]
-    if origin in (list, tuple, Sequence):
+    if origin in (list, tuple, collections.abc.Sequence):
         return args[0]
     return None
 
