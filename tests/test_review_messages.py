@@ -1,6 +1,10 @@
-"""The smaller items of issue 25, through the CLI: closed paths that repeat their
-first point, ... Each test runs ``smcosim`` in-process (tests/native_paths.py ``cli``) unless
-it needs a process of its own (signals, installed packages)."""
+"""The smaller items of issue 25, through the CLI: closed paths that repeat their first point
+or have two, the start key the deprecation note asks for under --set and in a matrix row,
+Ctrl-C inside a root locus, FMI 3.0 aliases of inputs, whole-array parameters, final_value
+(the last value) vs final_mean, tune's unmet constraints, a broken block package, errors of
+--set values and matrix rows with 'did you mean', and 'validate: false' only where it helps.
+Each test runs ``smcosim`` in-process (tests/native_paths.py ``cli``) unless it needs a
+process of its own (signals, installed packages)."""
 from __future__ import annotations
 
 import math
