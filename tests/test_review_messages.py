@@ -127,23 +127,47 @@ def test_the_start_key_the_deprecation_note_asks_for_is_taken_by_set_and_matrix(
     assert recorded(tmp_path / "rows")["motor.flange.w"][0] == 7.0
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.2, 0.6, 1.5])
+#: a continuous block with a large expression (its Jacobian takes most of a locus point's
+#: time inside CasADi): x' = -k x + a sum_i sin(i x + y) / i^3, y likewise
+HEAVY_BLOCK = textwrap.dedent("""\
+    import casadi as ca
+    from models import BlockBuilder, register
+
+    @register("heavy_lag", "many_modes")
+    def many_modes():
+        b = BlockBuilder("heavy_lag", "many_modes", "two lags with 3000 ripple terms")
+        k = b.parameter("k", "1/s", 1.0, "rate")
+        a = b.parameter("a", "1/s", 1e-6, "weight of the ripple terms")
+        x = b.state("x", "1", 0.0, "first state")
+        y = b.state("y", "1", 0.0, "second state")
+        ripple = sum(ca.sin(i * x + y) / i**3 for i in range(1, 3001))
+        b.der(x, -k * x + a * ripple)
+        b.der(y, -k * y + a * ripple)
+        b.output("out", "1", x, "the first state")
+        return b.build()
+    """)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3, 0.6, 1.0, 1.5])
 def test_ctrl_c_during_a_root_locus_stops_it(tmp_path, delay):
-    # 10 000 gain values of the TAGV loop (about a minute): the signal lands inside CasADi's
-    # Jacobian most of the time, where the KeyboardInterrupt used to be swallowed (the sweep
-    # ran on and exited 0)
+    # 10 000 gain values (about a minute): a signal landing inside CasADi's Jacobian could be
+    # swallowed (the sweep ran on and exited 0)
+    (tmp_path / "heavy.py").write_text(HEAVY_BLOCK)
+    (tmp_path / "heavy.yaml").write_text("name: heavy\nlibraries: [heavy.py]\ncomponents:\n"
+                                         "  lag: {block: heavy_lag}\n"
+                                         "experiment: {stop: 0.1, step: 0.01}\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+    out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "linearize",
-         str(ROOT / "scenarios" / "tagv_circle.yaml"), "--root-locus", "controller.lambda1",
-         "--range", "0:10", "--points", "10000", "--out", str(tmp_path)],
+        [sys.executable, "-m", "orchestrator.cli", "linearize", str(tmp_path / "heavy.yaml"),
+         "--root-locus", "lag.k", "--range", "0:10", "--points", "10000", "--out", str(out)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:  # the poles are printed, then the sweep starts
             if line.startswith("  pole"):
                 break
         time.sleep(delay)  # the instant of the signal, not a synchronisation
-        assert proc.poll() is None, "linearize ended before the signal"
+        assert proc.poll() is None, f"linearize ended before the signal: {proc.communicate()}"
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=600)
     finally:
@@ -151,7 +175,7 @@ def test_ctrl_c_during_a_root_locus_stops_it(tmp_path, delay):
             proc.kill()
             proc.communicate()
     assert proc.returncode == 1 and "interrupted by SIGINT" in err, err
-    assert not (tmp_path / "linearization.json").exists()
+    assert not (out / "linearization.json").exists()
 
 
 def dahlquist(folder: pathlib.Path, name: str, edit) -> pathlib.Path:
