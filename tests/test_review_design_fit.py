@@ -231,7 +231,7 @@ def test_bad_design_keys_exit_2_at_the_key(tmp_path, override, named, says):
     done = smcosim("design", str(scenario), "--no-run", "--out", str(tmp_path / "d"),
                    "--set", override, cwd=tmp_path)
     assert done.returncode == 2, done.stdout + done.stderr
-    assert f"{scenario}: line" in done.stderr and named in done.stderr
+    assert f"{scenario}: --set {override}: key {named}" in done.stderr, done.stderr
     assert says in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "d" / "design_point.yaml").exists()
 

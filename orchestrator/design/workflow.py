@@ -66,12 +66,6 @@ class Outcome:
                 "command_sensitivity": self.command, "override_file": self.override_file}
 
 
-def _where(sources: SourceMap, key: tuple) -> str:
-    file, line = sources.locate(key)
-    return f"{file}: line {line}: key '{'.'.join(map(str, key))}'" if line else \
-        f"{file}: key '{'.'.join(map(str, key))}'"
-
-
 def plant_models(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
                  ) -> list[tuple[LinearModel, Any]]:
     """Per surface: the plant's linear model and, for effort-form surfaces, its coefficients."""
@@ -93,7 +87,7 @@ def plant_models(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
                 out.append((_fmu_model(comp, folder, surf), None))
         except (InputError, KeyError) as exc:
             message = exc.args[0] if exc.args else str(exc)
-            raise InputError(f"{_where(sources, where)}: {message}") from None
+            raise InputError(f"{sources.where(where)}: {message}") from None
     return out
 
 
@@ -140,13 +134,13 @@ def scenario_value(scenario: Scenario, sources: SourceMap, key: str, where: tupl
     if var in values:
         return float(values[var])
     if comp.block is None:
-        raise InputError(f"{_where(sources, where)}: '{key}' has no value in the scenario; an "
+        raise InputError(f"{sources.where(where)}: '{key}' has no value in the scenario; an "
                          "FMU's defaults are not read here, give it")
     try:
         return float(registry.create(comp.block, comp.level, **comp.options).variable(var)
                      .start)
     except KeyError:
-        raise InputError(f"{_where(sources, where)}: '{key}': block {comp.block} has no "
+        raise InputError(f"{sources.where(where)}: '{key}': block {comp.block} has no "
                          f"variable '{var}'") from None
 
 
@@ -166,7 +160,7 @@ def references(scenario: Scenario, sources: SourceMap, text: Any, where: tuple
     out = {}
     for comp, name in REFERENCE.findall(text):
         if comp not in scenario.components:
-            raise InputError(f"{_where(sources, where)}: '{comp}.{name}' names no component; "
+            raise InputError(f"{sources.where(where)}: '{comp}.{name}' names no component; "
                              f"the components are {list(scenario.components)}")
         out[f"{comp}.{name}"] = scenario_value(
             scenario, sources, f"components.{comp}.parameters.{name}", where)
@@ -185,7 +179,7 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
         try:
             actuator_limit(model, limit)
         except InputError as exc:
-            raise InputError(f"{_where(sources, key)}: {exc}") from None
+            raise InputError(f"{sources.where(key)}: {exc}") from None
         refs = references(scenario, sources, surf.gain_limit,
                           ("design", "surfaces", i, "gain_limit"))
         try:
@@ -194,7 +188,7 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
                        surf.sliding_travel, surf.power, coefficients=coeffs,
                        gain_limit=surf.gain_limit, references=refs)
         except InputError as exc:
-            raise InputError(f"{_where(sources, ('design', 'surfaces', i))}: {exc}") from None
+            raise InputError(f"{sources.where(('design', 'surfaces', i))}: {exc}") from None
         d.gain_symbol = _gain_symbol(surf, i)
         d.slope_symbol = surf.slope.split(".")[-1] if surf.slope else f"lambda{i + 1}"
         if surf.rate_gain:
@@ -202,7 +196,7 @@ def derive_all(scenario: Scenario, sources: SourceMap, folder: pathlib.Path
         designs.append(d)
     symbols = [d.gain_symbol for d in designs]
     if len(set(symbols)) != len(symbols):
-        raise InputError(f"{_where(sources, ('design', 'surfaces'))}: two surfaces share the "
+        raise InputError(f"{sources.where(('design', 'surfaces'))}: two surfaces share the "
                          f"gain name {symbols}; give each its own 'gain' key")
     return designs
 
@@ -218,13 +212,13 @@ def _rate_gain(scenario: Scenario, sources: SourceMap, rate, model: LinearModel,
         of, _, wrt = rate.sensitivity.partition("/")
         states = model.states
         if of not in states or wrt not in states:
-            raise InputError(f"{_where(sources, where + ('sensitivity',))}: "
+            raise InputError(f"{sources.where(where + ('sensitivity',))}: "
                              f"'{rate.sensitivity}' must be 'state/state' of {model.label}; "
                              f"its states are {list(states)}")
         try:
             target = plant_formula(model, rate.target, "target")
         except InputError as exc:
-            raise InputError(f"{_where(sources, where + ('target',))}: {exc}") from None
+            raise InputError(f"{sources.where(where + ('target',))}: {exc}") from None
         d.rate_gain_target = (of, wrt, target)
 
 
@@ -240,7 +234,7 @@ def first_point(scenario: Scenario, sources: SourceMap, designs: list[SurfaceDes
                           design.margin, travel, design.boundary_layer is not None,
                           [s.insensitive for s in design.surfaces])
     except InputError as exc:
-        raise InputError(f"{_where(sources, ('design',))}: {exc}") from None
+        raise InputError(f"{sources.where(('design',))}: {exc}") from None
 
 
 def point_keys(scenario: Scenario, point: DesignPoint) -> dict[str, float]:
@@ -272,7 +266,7 @@ def check_signals(scenario: Scenario, sources: SourceMap, folder: pathlib.Path) 
         try:
             signal_exists(system, address)
         except InputError as exc:
-            raise InputError(f"{_where(sources, key)}: {exc}") from None
+            raise InputError(f"{sources.where(key)}: {exc}") from None
     check_keys(scenario, sources, system)
 
 
@@ -291,7 +285,7 @@ def check_keys(scenario: Scenario, sources: SourceMap, system) -> None:
             continue
         _, name, group, var = key.split(".")
         if name == design.plant:
-            raise InputError(f"{_where(sources, where)}: '{key}' is a value of the plant "
+            raise InputError(f"{sources.where(where)}: '{key}' is a value of the plant "
                              f"'{name}'; the design point sets the controller's slope, gain "
                              "and boundary layer: name the controller's parameter")
         spec = system.components.get(name)
@@ -301,7 +295,7 @@ def check_keys(scenario: Scenario, sources: SourceMap, system) -> None:
                 block.names("states") + block.names("discrete_states")
             if var not in known:
                 what = "parameter" if group == "parameters" else "state"
-                raise InputError(f"{_where(sources, where)}: '{key}': {block.name}/"
+                raise InputError(f"{sources.where(where)}: '{key}': {block.name}/"
                                  f"{block.level} has no {what} '{var}'; its {what}s are "
                                  f"{known}")
 
@@ -371,13 +365,13 @@ def thesis_rows(scenario: Scenario, sources: SourceMap, designs: list[SurfaceDes
                 continue
             if quote.quantity in ("k", "slope"):
                 if not isinstance(quote.at, (int, float)):
-                    raise InputError(f"{_where(sources, where)}: '{quote.quantity}' needs 'at' "
+                    raise InputError(f"{sources.where(where)}: '{quote.quantity}' needs 'at' "
                                      "(a number: the slope for k, the gain for slope)")
                 try:
                     derived = d.relation.k(quote.at) if quote.quantity == "k" else \
                         d.relation.slope(quote.at)
                 except ValueError as exc:
-                    raise InputError(f"{_where(sources, where)}: {exc} (k(lambda) = "
+                    raise InputError(f"{sources.where(where)}: {exc} (k(lambda) = "
                                      f"{d.relation.numeric_formula()})") from None
                 rule = (f"k({quote.at:g}) by (4.20)" if quote.quantity == "k"
                         else f"lambda(k = {quote.at:g}), inverse of (4.20)")
@@ -393,17 +387,17 @@ def thesis_rows(scenario: Scenario, sources: SourceMap, designs: list[SurfaceDes
                         derived, others = quantity_at(d.coefficients.model, q, quote.at)
                     except InputError as exc:
                         at_key = ("design", "surfaces", i, "thesis", j, "at")
-                        raise InputError(f"{_where(sources, at_key)}: {exc}") from None
+                        raise InputError(f"{sources.where(at_key)}: {exc}") from None
                     values = ", ".join(f"{k} = {v:g}" for k, v in quote.at.items())
                     rule = f"{quote.quantity} at {values}"
                     note += f" at {values}" + (
                         "; roots " + ", ".join(f"{v:.4g}" for v in others) if others else "")
                     note += f"; at the design point {q.value:.4g} ({q.note})"
                 elif quote.at is not None:
-                    raise InputError(f"{_where(sources, where)}: 'at' of '{quote.quantity}' "
+                    raise InputError(f"{sources.where(where)}: 'at' of '{quote.quantity}' "
                                      "names the thesis's slopes/gains, e.g. {lambda2: 13.66}")
             else:
-                raise InputError(f"{_where(sources, where)}: no derived quantity "
+                raise InputError(f"{sources.where(where)}: no derived quantity "
                                  f"'{quote.quantity}' for this surface; it has "
                                  f"{sorted(d.quantities) + ['k', 'slope']}")
             note = "; ".join(n for n in (note, quote.note) if n)
@@ -420,7 +414,7 @@ def _block(scenario: Scenario, sources: SourceMap, name: str, where: tuple) -> B
     comp = scenario.components.get(name)
     if comp is None or comp.block is None:
         what = "no component" if comp is None else "an FMU component, not a block with equations"
-        raise InputError(f"{_where(sources, where)}: '{name}' is {what}; expected a block "
+        raise InputError(f"{sources.where(where)}: '{name}' is {what}; expected a block "
                          f"component among {list(scenario.components)}")
     return component_block(comp)
 
@@ -442,14 +436,14 @@ def command_rows(scenario: Scenario, sources: SourceMap) -> tuple[dict | None, l
     law_comp, _, output = spec.law.partition(".")
     law = _block(scenario, sources, law_comp, base + ("law",))
     if output not in law.names("outputs"):
-        raise InputError(f"{_where(sources, base + ('law',))}: '{output}' is not an output of "
+        raise InputError(f"{sources.where(base + ('law',))}: '{output}' is not an output of "
                          f"{law.name}/{law.level} (component '{law_comp}'); expected "
                          f"component.output, its outputs are {law.names('outputs')}")
     mapping = _block(scenario, sources, spec.map, base + ("map",))
     fed = [c.target.split(".", 1)[1] for c in scenario.connections
            if c.source == spec.law and c.target and c.target.split(".", 1)[0] == spec.map]
     if not fed:
-        raise InputError(f"{_where(sources, base + ('law',))}: no connection from '{spec.law}' "
+        raise InputError(f"{sources.where(base + ('law',))}: no connection from '{spec.law}' "
                          f"to an input of '{spec.map}'; expected one "
                          f"{{from: {spec.law}, to: {spec.map}.<input>}}")
     inputs = law.names("inputs")
@@ -459,7 +453,7 @@ def command_rows(scenario: Scenario, sources: SourceMap) -> tuple[dict | None, l
                                     ("actuator", [spec.actuator], points, "set-points")):
         unknown = [n for n in names if n not in known]
         if unknown:
-            raise InputError(f"{_where(sources, base + (key,))}: {unknown} are not {what} "
+            raise InputError(f"{sources.where(base + (key,))}: {unknown} are not {what} "
                              f"({law.name}/{law.level} fed into {mapping.name}/"
                              f"{mapping.level}); expected some of {known}")
     try:
@@ -468,7 +462,7 @@ def command_rows(scenario: Scenario, sources: SourceMap) -> tuple[dict | None, l
         rows = thesis_checks(result, f"{law_comp}+{spec.map}",
                              [q.model_dump() for q in spec.thesis])
     except InputError as exc:
-        raise InputError(f"{_where(sources, base)}: {exc}") from None
+        raise InputError(f"{sources.where(base)}: {exc}") from None
     return result.describe(), rows
 
 
@@ -482,7 +476,7 @@ def _formula_row(sources: SourceMap, plant: str, designs: list[SurfaceDesign], i
         sens, names = surface_sensitivity(designs, index, of, wrt, quote.equation)
         printed = parse_formula(quote.formula, names, "formula", "the names it may use")
     except InputError as exc:
-        raise InputError(f"{_where(sources, where)}: {exc}") from None
+        raise InputError(f"{sources.where(where)}: {exc}") from None
     if not sens.applicable:
         return Check(f"{plant}: {d.label}", f"d {of}/d {wrt}", quote.equation,
                      INCONSISTENT, sens.reason, sp.sstr(printed), note=quote.note)
