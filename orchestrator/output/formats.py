@@ -30,7 +30,9 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from models import strict_json
+from models.columns import split_header
 from models.errors import InputError
+from orchestrator.output.csv_rows import csv_rows
 from orchestrator.output.result import Result
 
 #: MATLAB's namelengthmax
@@ -41,9 +43,6 @@ MATLAB_KEYWORDS = frozenset(
     "parfor persistent return spmd switch try while".split())
 #: variables of a .mat file that hold something other than a signal
 MAT_RESERVED = ("time", "units", "names")
-
-_HEADER = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
-
 
 def _atomic(path: str | os.PathLike, write: Callable[[pathlib.Path], None]) -> pathlib.Path:
     """Call ``write(tmp)`` then rename ``tmp`` to ``path``; the suffix is kept for writers
@@ -64,26 +63,18 @@ def column_label(name: str, unit: str | None) -> str:
     return f"{name} [{unit if unit is not None else ''}]"
 
 
-def split_label(label: str) -> tuple[str, str | None]:
-    """``"motor.flange.w [rad/s]"`` -> ("motor.flange.w", "rad/s"); no brackets -> unit None."""
-    match = _HEADER.match(label.strip())
-    if match is None:
-        return label.strip(), None
-    return match["name"], match["unit"] or None
-
-
 # ----------------------------------------------------------------------------- CSV
 def write_csv(result: Result, path: str | os.PathLike) -> pathlib.Path:
-    """CSV with a ``name [unit]`` header row, time first; values with full precision."""
+    """CSV with a ``name [unit]`` header row, time first; every value as ``repr(float)``
+    (:func:`orchestrator.output.csv_rows.csv_rows`)."""
     names = result.names
     header = [column_label("time", "s")] + [column_label(n, result.units.get(n)) for n in names]
     data = np.column_stack([result.time] + [result.signals[n] for n in names])
 
     def write(tmp: pathlib.Path) -> None:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(",".join(_csv_field(h) for h in header) + "\n")
-            for row in data:
-                fh.write(",".join(repr(float(v)) for v in row) + "\n")
+        with open(tmp, "wb") as fh:
+            fh.write((",".join(_csv_field(h) for h in header) + "\n").encode("utf-8"))
+            fh.write(csv_rows(data))
     return _atomic(path, write)
 
 
@@ -101,7 +92,7 @@ def read_csv(path: str | os.PathLike) -> Result:
     except (OSError, ValueError, StopIteration) as exc:
         raise InputError(f"{path}: not a result CSV with a 'name [unit]' header row and "
                          f"numeric rows ({exc})") from None
-    labels = [split_label(h) for h in header]
+    labels = [split_header(h) for h in header]
     if not labels or labels[0][0] != "time" or data.shape[1] != len(labels):
         raise InputError(f"{path}: expected a first column 'time [s]' and {len(labels)} "
                          f"numeric columns per row")
@@ -250,4 +241,4 @@ def read_result(path: str | os.PathLike) -> Result:
 
 __all__ = ["write_csv", "read_csv", "write_parquet", "read_parquet", "write_mat", "read_mat",
            "matlab_names", "to_structured", "from_structured", "to_dataframe", "write_result",
-           "read_result", "column_label", "split_label"]
+           "read_result", "column_label"]

@@ -15,9 +15,9 @@ at run time, cached, see :mod:`orchestrator.stepping.native`) that calls the FMU
 ``fmiGetReal``/``fmiDoStep`` (newStep true; FMI 1.0 has no FMU state, so no rollback and no
 loops, and no own stop: a status worse than warning fails; ``KIND_FMI1``) through the function
 pointers of the libraries FMPy loaded, and the blocks' generated functions (``KIND_BLOCK``)
-directly, with a fixed connection table, and writes the recorded rows into a preallocated
-buffer: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or ``TICK_BUDGET`` visited
-instants, so Ctrl-C/SIGTERM and progress are seen often).
+directly, with a fixed connection table, and writes the recorded rows straight into the
+recorder's float64 storage: one Python call per chunk of ``CHUNK_ROWS`` recorded rows (or
+``TICK_BUDGET`` visited instants, so Ctrl-C/SIGTERM and progress are seen often).
 
 It is a transcription of the reference, operation for operation, so trajectories are identical
 (tested bit for bit in tests/test_fast_paths.py and tests/test_native_loop.py):
@@ -40,8 +40,10 @@ It is a transcription of the reference, operation for operation, so trajectories
   with a finite-difference Jacobian (the linear solve is our Gaussian elimination, not
   LAPACK's: equal to rounding) - every trial rolled back through the components' states;
 * stepping from T: Jacobi in component order, Gauss-Seidel in the master's dependency order
-  with a zero-delay input taking the new output of a source already stepped to the same end
-  time (read with a rollback around it when the source is impure);
+  with a zero-delay input taking what a source already stepped to the same end time passes
+  on (``Component.held_outputs``, no new sample): with continuous states its outputs at its
+  new time (an FMU read with a rollback around it when it is impure), without (the master's
+  ``start_value_sources``) those at the step's start, read before it steps;
 * multi-rate: every component at the multiples of its own step on the integer time base; the
   loop visits the communication points and the record instants, and records zero-order holds.
 
@@ -238,6 +240,12 @@ static int blk_do_step(Blk* b, int64_t tick, double t) {
     return 0;
 }
 
+/* the outputs with the discrete state valid at tick, no update computed (as
+   BlockComponent.held_outputs): what Gauss-Seidel passes on */
+static int blk_held_outputs(Blk* b, int64_t tick, double t, double* y) {
+    return blk_call(b, b->output, t, b->pending_tick == tick ? b->z_pending : b->z, y) ? 3 : 0;
+}
+
 static int blk_save(Blk* b, void** out) {
     BlkState* s = malloc(sizeof(BlkState) + sizeof(double) * (b->nx + 2 * b->nz + 1));
     if (!s) return 3;
@@ -268,7 +276,7 @@ typedef struct {
     void **inst, **do_step, **get_real, **set_real, **get_state, **set_state, **free_state,
          **get_bool_status, **get_real_status;
     int64_t *step, *hist_cap, *hist_off, *latest, *pure_period;
-    int32_t *n_in, *n_out, *in_off, *out_off, *impure, *snapshot, *gs_order;
+    int32_t *n_in, *n_out, *in_off, *out_off, *impure, *snapshot, *gs_order, *start_value;
     uint32_t *in_vr, *out_vr;
     /* per input (global index): source output (global index, -1 unconnected), conversion,
        delay in ticks, linear extrapolation, value before the delayed signal arrives */
@@ -687,11 +695,17 @@ static int exchange(Loop* L, int64_t tick) {
     return r;
 }
 
-/* outputs of source c at its new time, without side effects (rolled back when impure) */
-static int peek(Loop* L, int c) {
+/* the held outputs of source c at its current time into y_peek (Component.held_outputs):
+   a block's without a new sample; an FMU's read, rolled back around it when impure and
+   rollback is asked for (after its step) */
+static int peek(Loop* L, int c, int rollback) {
     int s, r;
     void* state = NULL;
-    int rollback = impure_now(L, c);
+    L->peeked[c] = 1;
+    if (L->kind[c] == KIND_BLOCK)
+        return blk_held_outputs((Blk*)L->inst[c], L->time[c], seconds(L, L->time[c]),
+                                L->y_peek + L->out_off[c]);
+    rollback = rollback && impure_now(L, c);
     if (rollback && (s = save(L, c, &state)) > 1) return s;
     r = outputs(L, c, L->time[c], L->y_peek);
     if (rollback) {
@@ -699,7 +713,6 @@ static int peek(Loop* L, int c) {
         discard(L, c, &state);
         if (!r && s > 1) r = s;
     }
-    L->peeked[c] = 1;
     return r;
 }
 
@@ -752,11 +765,15 @@ static int step(Loop* L, int64_t tick) {
             for (i = L->in_off[c]; i < L->in_off[c] + L->n_in[c]; ++i) {
                 int src = L->feed_comp[i];
                 if (src < 0 || L->delay[i] || !L->stepped[src] || L->time[src] != end) continue;
-                if (!L->peeked[src] && (s = peek(L, src)) != 0)
+                if (!L->peeked[src] && (s = peek(L, src, 1)) != 0)
                     return s < 0 ? s : fail(L, FAIL_OUTPUTS, src, -1, s, end, 0.0);
                 L->u[i] = L->gain[i] * L->y_peek[L->feed[i]] + L->bias[i];
+                L->u_held[i] = received(L, i);  /* recorded as held over the step */
                 L->synced[c] = 0;
             }
+            /* no continuous states: it passes on its outputs at the step's start */
+            if (L->start_value[c] && (s = peek(L, c, 0)) != 0)
+                return s < 0 ? s : fail(L, FAIL_OUTPUTS, c, -1, s, tick, 0.0);
         }
         if (L->kind[c] == KIND_BLOCK) {
             if ((s = blk_do_step((Blk*)L->inst[c], tick, seconds(L, tick))))
@@ -792,16 +809,20 @@ int fastloop_run(Loop* L, int64_t max_rows, double* rows, int64_t* n_rows) {
     *n_rows = 0;
     for (;;) {
         int64_t tick = L->tick;
+        double* row = NULL;
         if ((r = exchange(L, tick)) != OK) { *n_rows = n; return r; }
         if (tick % L->record == 0 || tick == L->stop) {
-            double* row = rows + n * (L->n_rec + 1);
+            row = rows + n * (L->n_rec + 1);
             row[0] = seconds(L, tick);
             for (j = 0; j < L->n_rec; ++j)
                 row[j + 1] = L->rec_kind[j] == 0 ? L->y[L->rec_index[j]] : L->u_held[L->rec_index[j]];
             ++n;
         }
         if (tick >= L->stop) { *n_rows = n; return DONE; }
-        if ((r = step(L, tick)) != OK) { *n_rows = n; return r; }
+        if ((r = step(L, tick)) != OK) { *n_rows = n; return r; }  /* the row as exchanged */
+        if (row)  /* the inputs held over the step (Gauss-Seidel may change them) */
+            for (j = 0; j < L->n_rec; ++j)
+                if (L->rec_kind[j]) row[j + 1] = L->u_held[L->rec_index[j]];
         if (L->stop <= tick) { *n_rows = n; return DONE; }  /* an FMU stopped at this instant */
         next_record = (tick / L->record + 1) * L->record;
         t_min = L->time[0];
@@ -832,7 +853,8 @@ class _Loop(ctypes.Structure):
                 + _fields(_PTR, "inst do_step get_real set_real get_state set_state free_state "
                                 "get_bool_status get_real_status")
                 + _fields(_I64, "step hist_cap hist_off latest pure_period")
-                + _fields(_I32, "n_in n_out in_off out_off impure snapshot gs_order")
+                + _fields(_I32, "n_in n_out in_off out_off impure snapshot gs_order "
+                                "start_value")
                 + _fields(ctypes.POINTER(ctypes.c_uint32), "in_vr out_vr")
                 + _fields(_I32, "feed feed_comp linear") + [("delay", _I64)]
                 + _fields(_F64, "gain bias initial") + _fields(_I32, "dep_ptr dep_out")
@@ -1007,6 +1029,7 @@ class FastLoop:
             "n_in": np.array(n_in, np.int32), "n_out": np.array(n_out, np.int32),
             "in_off": in_off, "out_off": out_off, "impure": impure, "snapshot": snapshot,
             "gs_order": np.array([index[n] for n in ex.gs_order], np.int32),
+            "start_value": np.array([n in ex.start_value_sources for n in names], np.int32),
             "in_vr": _array([v for k, n in enumerate(names)
                              for v in _vrs(comps[n], "in_vr", n_in[k])], np.uint32),
             "out_vr": _array([v for k, n in enumerate(names)
@@ -1049,7 +1072,6 @@ class FastLoop:
                 setattr(loop, field, keep[field].ctypes.data_as(ctype))
         self.loop = loop
         self.n_rec = len(signals)
-        self._rows = np.empty((0, self.n_rec + 1))
 
     def _new_block(self, lib: ctypes.CDLL, comp: BlockComponent,
                    code: native_blocks.BlockLibrary, u: np.ndarray, offset: int) -> int:
@@ -1091,21 +1113,23 @@ class FastLoop:
         return {n: float(self._keep["stopped_at"][k]) for k, n in enumerate(self.names)
                 if self._keep["stopped"][k]}
 
-    def run_chunk(self, max_rows: int | None = None) -> tuple[np.ndarray, bool]:
-        """Run until ``max_rows`` (default :data:`CHUNK_ROWS`) rows are recorded, the tick
-        budget is spent or the stop time; (rows, finished).
+    def run_chunk(self, out: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Run until ``len(out)`` rows are recorded, the tick budget is spent or the stop
+        time; (rows, finished).
 
-        ``rows[:, 0]`` is the time in s, then the recorded signals (a view of a buffer the
-        next call overwrites). A failure raises
-        :class:`SimulationFailure` with ``rows`` (those recorded before it) attached."""
-        max_rows = max_rows or CHUNK_ROWS
-        if self._rows.shape[0] != max_rows:
-            self._rows = np.empty((max_rows, self.n_rec + 1))
-        rows = self._rows  # reused: the caller copies the rows it keeps
+        The rows are written into ``out``, a C-contiguous (max rows, 1 + signals) float64
+        array (the recorder's storage, :meth:`orchestrator.output.recording.Recorder.reserve`):
+        ``rows`` is its filled part, ``rows[:, 0]`` the time in s, then the recorded signals.
+        A failure raises :class:`SimulationFailure` with ``rows`` (those recorded before it)
+        attached."""
+        if out.dtype != np.float64 or not out.flags.c_contiguous or \
+                out.ndim != 2 or out.shape[1] != self.n_rec + 1:
+            raise ValueError(f"run_chunk needs a C-contiguous float64 (rows, {self.n_rec + 1})"
+                             f" array, got {out.dtype} {out.shape}")
         n = ctypes.c_int64(0)
-        code = library().fastloop_run(ctypes.byref(self.loop), max_rows,
-                                      rows.ctypes.data_as(_F64), ctypes.byref(n))
-        rows = rows[:n.value]
+        code = library().fastloop_run(ctypes.byref(self.loop), len(out),
+                                      out.ctypes.data_as(_F64), ctypes.byref(n))
+        rows = out[:n.value]
         if code < 0:
             failure = self._failure(code)
             failure.rows = rows
