@@ -207,7 +207,8 @@ def test_a_sweep_over_a_user_block_rederives_its_parameters(tmp_path, cli):
                        "components.plant.parameters.k=50,200", "-o", str(tmp_path),
                        "--set", "components.controller.parameters.F_max=0",
                        "--set", "components.plant.start.position=0.1",
-                       "--set", "metrics.2.window=0.205")  # the mean over t = 1.8 .. 2.0 s
+                       "--set", "metrics.2.kind=final_mean",  # the mean over t = 1.8 .. 2.0 s
+                       "--set", "metrics.2.window=0.205")
     assert code == 0, err
     rows = list(__import__("csv").DictReader((tmp_path / "table.csv").open()))
     finals = {round(float(r[next(k for k in r if k.startswith("components.plant"))])):
@@ -449,7 +450,8 @@ def test_a_python_block_defined_wrong_and_a_set_derived_parameter_exit_2(tmp_pat
     code, _, err = cli("check", str(EXAMPLES / "ball_beam.yaml"),
                        "--set", "components.beam.parameters.k_b=7")
     assert code == 2
-    assert "ball_beam.yaml: line" in err and "'k_b' is derived" in err
+    assert "ball_beam.yaml: --set components.beam.parameters.k_b=7: key" in err
+    assert "'k_b' is derived" in err
 
 
 def test_yaml_connectors_join_role_by_role_with_power_conjugate_causality(tmp_path, cli):
