@@ -33,7 +33,6 @@ from orchestrator.scenarios import restated
 from orchestrator.scenarios.build import build_system, located, recorded_signals, \
     scenario_warnings
 from orchestrator.stepping.compiled import CompiledSystem
-from orchestrator.output.plots import draw
 from orchestrator.output.progress import advance_to, simulation_bar
 from orchestrator.output.outputs import OutputLock
 from orchestrator.output.recording import Recorder
@@ -457,6 +456,10 @@ def _draw_plots(scenario: Scenario, results: dict[tuple[str, str], Any],
                 ) -> list[pathlib.Path]:
     """One figure per plot and matrix column, the column's rows overlaid; a surface slope or
     circle valued from the model is drawn once per distinct value of the cases' models."""
+    if not scenario.plots:
+        return []
+    from orchestrator.output.plots import draw  # matplotlib (~1 s): only when there are plots
+
     columns = list(dict.fromkeys(col for _, col in results))
     drawn = []
     for col in columns:

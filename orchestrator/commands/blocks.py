@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from models import registry, strict_json
 from models.errors import InputError
 
 HELP = "the block library: levels, parameters (defaults, units, ranges), states and their " \
@@ -29,6 +28,8 @@ def catalogue_entries(block: str | None = None) -> list[dict]:
     """One dict per (block, level): the block's :meth:`~models.block.Block.describe` (block,
     level, description, inputs, outputs, parameters, states with ``start_key``, discrete
     states, connectors, sample period, and ``origin`` where the registry gives one)."""
+    from models import registry
+
     names = [block] if block else registry.blocks()
     entries = []
     for name in names:
@@ -83,6 +84,8 @@ def _detail(e: dict) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Print the catalogue as text or JSON (an installed package that fails to load is
     named with its error on stderr; the others are listed)."""
+    from models import registry, strict_json
+
     for library in args.library:
         registry.load_library(library)
     for broken in registry.broken_packages():
