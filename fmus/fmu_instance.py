@@ -393,6 +393,9 @@ class FmuFile:
             zf.close()
         self._refuse_clocks()
         self.variables = {v.name: v for v in md.modelVariables}
+        #: FMI 3.0 ``<Alias>`` names -> the name of the variable they name (no element of
+        #: their own: an input set under two names would be set twice)
+        self.aliases = {v.name: v.alias.name for v in md.modelVariables if v.alias is not None}
         self.elements = self._elements()
 
     @property
@@ -446,19 +449,23 @@ class FmuFile:
             return ElementTree.fromstring(zf.read("modelDescription.xml"))
 
     def _read(self, validate: bool) -> ModelDescription:
+        """The model description, strictly validated; with ``validate`` False one that fails
+        the check is read as it is (a warning). ``validate: false`` is suggested only when
+        the description can be read without the check."""
         try:
             return read_model_description(str(self.path), validate=True)
         except Exception as exc:  # noqa: BLE001 - FMPy raises several kinds
             message = " ".join(str(exc).split())
-            if validate:
-                raise InputError(f"FMU '{self.path}': invalid modelDescription.xml: {message} "
-                                 f"(to run an FMU that loads despite this, set validate: "
-                                 f"false on its component)") from None
         try:
             md = read_model_description(str(self.path), validate=False)
         except Exception as exc:  # noqa: BLE001
-            raise InputError(f"FMU '{self.path}': modelDescription.xml cannot be read even "
-                             f"without validation: {' '.join(str(exc).split())}") from None
+            raise InputError(f"FMU '{self.path}': modelDescription.xml cannot be read "
+                             f"(also not without validation): {' '.join(str(exc).split())}"
+                             ) from None
+        if validate:
+            raise InputError(f"FMU '{self.path}': invalid modelDescription.xml: {message} "
+                             f"(to run an FMU that loads despite this, set validate: false "
+                             f"on its component)")
         self.warnings.append(f"FMU '{self.path}': model description validation failed "
                              f"({message}); running it anyway (validate: false)")
         return md
@@ -474,8 +481,8 @@ class FmuFile:
     def _elements(self) -> dict[str, Element]:
         out: dict[str, Element] = {}
         for v in self.model_description.modelVariables:
-            if v.type not in _ACCESS2 and v.type not in _ACCESS3:
-                continue  # String, Binary: no numeric value
+            if (v.type not in _ACCESS2 and v.type not in _ACCESS3) or v.alias is not None:
+                continue  # String, Binary: no numeric value; an alias: its variable's
             size = int(np.prod(v.shape)) if v.shape else 1
             if size == 1 and not v.shape:
                 out[v.name] = Element(v.name, v, 0, 1)
@@ -501,7 +508,7 @@ class FmuFile:
     def strings(self) -> dict[str, Any]:
         """The scalar String variables by name (read as text, never a numeric element)."""
         return {v.name: v for v in self.model_description.modelVariables
-                if v.type == "String" and not v.shape}
+                if v.type == "String" and not v.shape and v.alias is None}
 
     def exact_values(self, values: Mapping[str, float | bool], what: str,
                      component: str | None = None, at: tuple = ()) -> dict[str, float]:

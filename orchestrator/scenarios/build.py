@@ -17,7 +17,7 @@ from models.units import UnitError
 from orchestrator.interrupts import check_stop
 from orchestrator.output.progress import count_bar
 from orchestrator.scenarios import restated
-from orchestrator.scenarios.schema import Component, Scenario, SourceMap, cases, \
+from orchestrator.scenarios.schema import Component, Scenario, SourceMap, case_sources, cases, \
     load_libraries, scenario_file
 from orchestrator.scenarios.stimuli import stimulus_block
 from orchestrator.system import System, split_address
@@ -32,10 +32,7 @@ def located(sources: SourceMap, path: tuple) -> Iterator[None]:
     except (InputError, UnitError) as exc:
         key = getattr(exc, "key", None)  # a location of its own (a tuple) or a finer one
         path = key if isinstance(key, tuple) else path + (key,) if key else path
-        file, line = sources.locate(path)
-        where = f"{file}: line {line}" if line else file
-        key = ".".join(str(p) for p in path)
-        raise InputError(f"{where}: key '{key}': {exc}") from None
+        raise InputError(f"{sources.where(path, str(exc))}: {exc}") from None
 
 
 def block_options(comp: Component, folder: pathlib.Path) -> dict[str, Any]:
@@ -263,7 +260,9 @@ def build_cases(scenario: Scenario, sources: SourceMap, folder: pathlib.Path,
     built = []
     with count_bar(len(planned), f"{scenario.name}: checking", "case", progress) as bar:
         for row, col, case in planned:
-            built.append((row, col, case, build_system(case, sources, folder)))
+            # errors of a matrix row's value are blamed on the row (case_sources)
+            built.append((row, col, case, build_system(case, case_sources(sources, scenario,
+                                                                          row, col), folder)))
             check_stop()
             bar.update()
     return built

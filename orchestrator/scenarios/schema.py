@@ -12,10 +12,14 @@ scalars are replaced); ``--set path.to.key=value`` overrides any value after mer
 """
 from __future__ import annotations
 
+import collections.abc
 import copy
+import difflib
 import os
 import pathlib
 import re
+import types
+import typing
 from typing import Annotated, Any, Literal, Sequence
 
 import yaml
@@ -37,6 +41,13 @@ class _Strict(BaseModel):
     for a number; an integer is a number); tuples may be written as YAML lists."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+
+def _flattened(value: Any) -> list:
+    """The items of nested lists in row-major order."""
+    if isinstance(value, (list, tuple)):
+        return [item for part in value for item in _flattened(part)]
+    return [value]
 
 
 class Component(_Strict):
@@ -70,6 +81,23 @@ class Component(_Strict):
     isolate: bool = Field(False, description="FMU components: run the FMU in a worker process "
                                              "of its own, so that a crash of its native code "
                                              "ends only the run (see orchestrator/stepping/fmu_worker.py)")
+
+    @field_validator("parameters", "start", mode="before")
+    @classmethod
+    def _no_whole_arrays(cls, values: Any) -> Any:
+        """An array (an FMU's array variable) is set element by element, A[1], A[2], ...:
+        a list given for the whole names those elements."""
+        for name, value in (values.items() if isinstance(values, dict) else ()):
+            if isinstance(value, (list, tuple)):
+                flat = _flattened(value)
+                example = ", ".join([f"{name}[{k}]: {v}" for k, v in enumerate(flat[:3], 1)]
+                                    + ["..."] * (len(flat) > 3))
+                raise PydanticCustomError(
+                    "whole_array", "'{name}' is given a whole array; set its elements one by "
+                    "one, named {name}[1], {name}[2], ... (1-based, row-major: for a matrix "
+                    "{name}[1] is row 1 column 1, {name}[2] row 1 column 2, ...), here "
+                    "{example}", {"name": name, "key": name, "example": f"{{{example}}}"})
+        return values
 
     @field_validator("parameters", "start")
     @classmethod
@@ -266,8 +294,8 @@ class Metric(_Strict):
     name: str = Field(..., pattern=NAME)
     kind: Literal["rise_time", "settling_time", "overshoot", "steady_state_error",
                   "tracking_error_mm", "convergence_time", "chattering", "control_effort",
-                  "energy", "final_value", "max_abs", "fitted_radius", "fraction_within",
-                  "max_deviation", "iae", "ise", "itae", "rms"]
+                  "energy", "final_value", "final_mean", "max_abs", "fitted_radius",
+                  "fraction_within", "max_deviation", "iae", "ise", "itae", "rms"]
     signal: str
     reference: float | None = Field(None, description="reference value; iae/ise/itae/rms: "
                                                       "error = signal - reference (default 0)")
@@ -292,6 +320,10 @@ class Metric(_Strict):
 
     @model_validator(mode="after")
     def _band(self) -> "Metric":
+        if self.kind == "final_value" and self.window is not None:
+            raise ValueError("final_value is the last value of the signal and takes no "
+                             "'window'; for the mean over the final window write kind: "
+                             "final_mean")
         if self.path is not None and self.radius is not None:
             raise ValueError("give 'path' (the circle of that component) or 'radius' and "
                              "'center', not both")
@@ -576,6 +608,31 @@ class SourceMap:
 
     def __init__(self) -> None:
         self._docs: list[tuple[str, yaml.Node]] = []
+        #: (dotted key, the place to blame): values a --set or a matrix case gave
+        self._overrides: list[tuple[str, str]] = []
+
+    def overridden(self, key: str, blame: str) -> "SourceMap":
+        """A copy that blames the value at the dotted ``key`` (and errors of the keys around
+        it) on ``blame`` (e.g. "--set a.b=1") instead of a line of the files."""
+        copied = copy.copy(self)
+        copied._overrides = [(key, blame)] + self._overrides
+        return copied
+
+    def where(self, path: tuple, message: str | None = None) -> str:
+        """"FILE: line N: key 'a.b'" of a key path; a value a --set or a matrix case gave is
+        blamed on that instead: at or below ``path``, or above it (None: any; else when the
+        error ``message`` quotes its name: components.m.parameters.J for an error of
+        components.m naming 'J')."""
+        key = ".".join(str(p) for p in path) or "(top level)"
+        for given, blame in self._overrides:
+            names = [given[i + 1:] for i in range(len(key), len(given)) if given[i] == "."]
+            below = key == given or key.startswith(given + ".")
+            above = given.startswith(key + ".") and (
+                message is None or any(f"'{n}'" in message for n in names))
+            if below or above:
+                return f"{blame}: key '{key}'"
+        file, line = self.locate(path)
+        return f"{file}: line {line}: key '{key}'" if line else f"{file}: key '{key}'"
 
     def add(self, file: str, node: yaml.Node | None) -> None:
         """Register a document (None: an empty one, still named in messages); later ones take
@@ -851,13 +908,28 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.strip().split("."), parsed
 
 
+#: maps whose keys are names that may contain dots (port and variable names, the dotted
+#: keys of a matrix row): a missing key there is the whole rest of the path
+_NAME_MAPS = (("components", "*", "parameters"), ("components", "*", "start"),
+              ("matrix", "rows", "*"), ("matrix", "columns", "*"))
+
+
+def _is_name_map(keys: list[str]) -> bool:
+    """True when the keys leading to a map make it one of :data:`_NAME_MAPS`."""
+    return any(len(pattern) == len(keys) and all(p in ("*", k) for p, k in zip(pattern, keys))
+               for pattern in _NAME_MAPS)
+
+
 def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") -> None:
     """Set ``value`` at a dotted path; a key may itself contain dots (e.g. a port name).
 
     At each level the longest run of segments naming an existing key wins; list items are
-    addressed by index. Missing keys are created (validation then says if they are wrong).
+    addressed by index. Missing keys are created (validation then says if they are wrong); in
+    a map of names (:data:`_NAME_MAPS`, e.g. ``start``) a missing key is the rest of the path
+    (``components.motor.start.flange.w`` sets the start value of ``flange.w``).
     """
     node: Any = data
+    keys: list[str] = []  # the keys taken so far
     i = 0
     while i < len(segments):
         last = i == len(segments) - 1
@@ -872,6 +944,7 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
                 node[idx] = copy.deepcopy(value)
                 return
             node, i = node[idx], i + 1
+            keys.append(segments[i - 1])
             continue
         if not isinstance(node, dict):
             raise InputError(f"{label} {'.'.join(segments)}: '{'.'.join(segments[:i])}' is a "
@@ -881,42 +954,91 @@ def set_path(data: dict, segments: list[str], value: Any, label: str = "--set") 
             if key in node:
                 break
         else:
-            j, key = i + 1, segments[i]
+            j = len(segments) if _is_name_map(keys) else i + 1
+            key = ".".join(segments[i:j])
             if j < len(segments):
                 node[key] = {}
         if j == len(segments):
             node[key] = copy.deepcopy(value)  # never share a value between cases
             return
         node, i = node[key], j
+        keys.append(key)
 
 
 def _format_validation(exc: ValidationError, sources: SourceMap, located: bool = True) -> str:
     """The first five errors as 'file: line N: key 'a.b': problem' (without the file and
     line when ``located`` is False: the data do not come from a file)."""
-    parts = []
-    for err in exc.errors()[:5]:
+    parts: dict[str, str] = {}  # one message per key (a union's branches fail together)
+    for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         # pydantic puts union/literal branch names into loc; keep real keys only
         loc = tuple(p for p in loc if not (isinstance(p, str) and p in ("str", "float", "int")))
-        if err["type"] == "bool_number":  # a value of a map, named by the validator
+        if err["type"] in ("bool_type", "bool_parsing") and loc[-1:] == ("bool",):
+            loc = loc[:-1]  # the bool branch of float | bool
+        if err["type"] in ("bool_number", "whole_array"):  # a value of a map, named by
+            # the validator
             loc += (err["ctx"]["key"],)
         key = ".".join(str(p) for p in loc) or "(top level)"
+        if key in parts:
+            continue
         msg = err["msg"].removeprefix("Value error, ")  # our validators' own words
         if err["type"] == "extra_forbidden":
-            msg = "unknown key (not part of the scenario schema)"
+            msg = f"unknown key '{loc[-1]}'{_did_you_mean(str(loc[-1]), _keys_at(loc[:-1]))}"
+        elif err["type"] == "literal_error":
+            choices = re.findall(r"'([^']*)'", err["ctx"]["expected"])
+            msg += f", got {err['input']!r}{_did_you_mean(str(err['input']), choices, False)}"
         elif err["type"] == "missing":
             msg = "required key is missing"
         elif err["type"].endswith("_type") and isinstance(err.get("input"), (str, bool)):
             msg += f", got {err['input']!r} (write numbers unquoted, e.g. 110 or 1e-3)" \
                 if err["type"] in ("float_type", "int_type") else f", got {err['input']!r}"
-        if located:
-            file, line = sources.locate(loc)
-            where = f"{file}: line {line}: " if line else f"{file}: "
-        else:
-            where = ""
-        parts.append(f"{where}key '{key}': {msg}")
-    more = len(exc.errors()) - 5
-    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+        # (a schema error above a --set key is of the map the --set made)
+        parts[key] = f"{sources.where(loc) if located else f'key {key!r}'}: {msg}"
+    more = len(parts) - 5
+    return "; ".join(list(parts.values())[:5]) + (f"; and {more} more" if more > 0 else "")
+
+
+def _did_you_mean(given: str, choices: Sequence[str], listed: bool = True) -> str:
+    """" (did you mean 'x'?)" for the closest of ``choices``, and with ``listed`` the
+    choices themselves ("; expected one of ...")."""
+    close = difflib.get_close_matches(given, choices, n=1, cutoff=0.6)
+    text = f" (did you mean '{close[0]}'?)" if close else ""
+    return text + (f"; expected one of: {', '.join(choices)}" if listed and choices else "")
+
+
+def _keys_at(path: tuple) -> list[str]:
+    """The keys the schema allows in the mapping at ``path`` of a scenario (by alias; []
+    where the keys are free names, e.g. components)."""
+    annotation: Any = Scenario
+    for part in path:
+        annotation = _inner(annotation, part)
+    model = _inner(annotation, None)
+    return [f.alias or name for name, f in model.model_fields.items()] \
+        if isinstance(model, type) and issubclass(model, BaseModel) else []
+
+
+def _inner(annotation: Any, part: Any) -> Any:
+    """The type one key ``part`` into ``annotation`` (a model's field, a map's value or a
+    list's item; ``part`` None: the model behind Optional/Annotated), or None."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is Annotated:
+        return _inner(args[0], part)
+    if origin in (typing.Union, types.UnionType):
+        found = [t for t in (_inner(a, part) for a in args if a is not type(None)) if t]
+        return found[0] if found else None
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        if part is None:
+            return annotation
+        field = next((f for name, f in annotation.model_fields.items()
+                      if part in (name, f.alias)), None)
+        return field.annotation if field is not None else None
+    if part is None:
+        return None
+    if origin is dict:
+        return args[1]
+    if origin in (list, tuple, collections.abc.Sequence):
+        return args[0]
+    return None
 
 
 def scenario_file(file: str | os.PathLike, folder: str | os.PathLike) -> pathlib.Path:
@@ -942,6 +1064,7 @@ def load_scenario(path: str | pathlib.Path, overrides: list[str] | None = None,
             set_path(data, segments, value)
         except InputError as exc:
             raise InputError(f"{path}: {exc}") from None
+        sources = sources.overridden(".".join(segments), f"{path}: --set {text}")
     _resolve_libraries(data, path.resolve().parent)
     try:
         scenario = Scenario.model_validate(data)
@@ -1088,6 +1211,20 @@ def _blame_row(scenario: Scenario, row: dict, column: dict) -> bool:
 
 
 Case = tuple[str, str, Scenario]
+
+
+def case_sources(sources: SourceMap, scenario: Scenario, row: str, col: str) -> SourceMap:
+    """``sources`` for the case (``row``, ``col``): errors of the values its matrix row and
+    column set are blamed on ``matrix.rows.<row>`` / ``matrix.columns.<col>``."""
+    if scenario.matrix is None:
+        return sources
+    for part, label in (("rows", row), ("columns", col)):
+        file, line = sources.locate(("matrix", part, label))
+        blame = f"{file}: line {line}: matrix.{part}.{label}" if line else \
+            f"{file}: matrix.{part}.{label}"
+        for key in getattr(scenario.matrix, part).get(label, {}):
+            sources = sources.overridden(key, blame)
+    return sources
 
 
 def cases(scenario: Scenario) -> list[Case]:
