@@ -163,6 +163,11 @@ def linearize_scenario(scenario: ScenarioLike, overrides: Mapping[str, Any] | No
         raise InputError(f"scenario {loaded.name}: choose a case with case=..., one of "
                          f"{sorted(found)}")
     fused = build_system(found[label], sources, where).fuse(free_inputs=free_inputs)
+    if fused.updates:  # the continuous A would hold the sampled outputs frozen
+        raise InputError(f"scenario {loaded.name}: sampled components "
+                         f"({', '.join(u.component for u in fused.updates)}) make it a "
+                         f"sampled-data loop, which has no continuous state space; "
+                         f"'smcosim linearize' gives its discrete-time poles")
     names = list(outputs) if outputs is not None else list(fused.output_names)
     A, B, C, D = (np.atleast_2d(m) for m in
                   fused.linearize(x=fused.state_vector(at), u=fused.input_vector(free_inputs),

@@ -180,3 +180,10 @@ def test_a_sampled_controller_beside_an_fmu_plant_is_refused_not_frozen(tmp_path
     assert main(["linearize", str(path), "--out", str(tmp_path / "lin")]) == 2
     err = capsys.readouterr().err
     assert "'controller' is sampled" in err and "open-loop" in err, err
+
+
+def test_the_api_refuses_a_continuous_state_space_of_a_sampled_loop():
+    from models.errors import InputError
+    from orchestrator import api
+    with pytest.raises(InputError, match="sampled-data loop"):
+        api.linearize_scenario(ROOT / "scenarios" / "examples" / "msd_smc.yaml")

@@ -318,12 +318,12 @@ def bad_fmus(good: pathlib.Path, tmp: pathlib.Path, binary: pathlib.Path) -> dic
                                  "no modelDescription.xml"),
         "corrupt model description": (rewrite(good, tmp / "corrupt.fmu", lambda n, d: (
             n, d[:len(d) // 2] if n == "modelDescription.xml" else d)),
-            "invalid modelDescription.xml"),
+            "modelDescription.xml cannot be read"),
         "no binary for this platform": (rewrite(good, tmp / "win.fmu", lambda n, d: (
             n.replace("/linux64/", "/win64/"), d)), "no binary for this platform"),
         "an FMI 2.0 description labelled 1.0": (write_fmu(tmp / "fmi1.fmu", binary,
                                                           version="1.0"),
-                                                "invalid modelDescription.xml"),
+                                                "modelDescription.xml cannot be read"),
         "FMI 4.0": (write_fmu(tmp / "fmi4.fmu", binary, version="4.0"), "fmiVersion"),
         "unsafe member": (rewrite(good, tmp / "evil.fmu", lambda n, d: (
             "../evil.txt" if n == "sources/fmu_core.c" else n, d)), "unsafe member"),

@@ -376,7 +376,6 @@ def test_a_stop_while_plots_are_drawn_still_writes_the_report_and_lists_the_rest
         tmp_path, monkeypatch):
     """A signal during the plots of a finished run (here: raised by the second figure, as the
     handler would) skips the others, writes the report and exits 1 as interrupted."""
-    import orchestrator.runner as runner
     drawn = []
 
     def draw(spec, *args, **kwargs):
@@ -384,8 +383,9 @@ def test_a_stop_while_plots_are_drawn_still_writes_the_report_and_lists_the_rest
             raise KeyboardInterrupt("SIGINT")
         drawn.append(spec.name)
         return real(spec, *args, **kwargs)
-    real = runner.draw
-    monkeypatch.setattr(runner, "draw", draw)
+    from orchestrator.output import plots  # the runner imports draw from it when it draws
+    real = plots.draw
+    monkeypatch.setattr(plots, "draw", draw)
     path = _matrix_with_plots(tmp_path)
     code, text = cli("run", path, "-o", tmp_path / "out", "--quiet", "--set",
                      "matrix.columns.long.experiment.stop=0.5")
