@@ -112,6 +112,10 @@ def linearize_sampled(fused: FusedSystem, x: np.ndarray, z: np.ndarray, t: float
     jac = ca.Function("dF", [w], [ca.jacobian(F(w), w)])
     w0 = np.concatenate([x, z])
     Phi = np.array(jac(w0).full(), dtype=float)
+    if not np.all(np.isfinite(Phi)):
+        raise InputError(f"the one-period map of the sampled loop has no finite Jacobian at "
+                         f"t = {t:g} s (the state there: max |w| = "
+                         f"{np.max(np.abs(w0), initial=0.0):.3g}); try --at time --time T")
     residual = float(np.max(np.abs(np.array(F(w0).full()).ravel() - w0), initial=0.0))
     return SampledLinearization(T, Phi, tuple(fused.state_names)
                                 + tuple(fused.discrete_state_names), t, x, z, residual)
@@ -126,15 +130,20 @@ def fixed_point(fused: FusedSystem, step: float, x0: np.ndarray, z0: np.ndarray,
     w = ca.SX.sym("w", n)
     G = ca.Function("G", [w], [F(w) - w, ca.jacobian(F(w) - w, w)])
     wk = np.concatenate([x0, z0]).astype(float)
+    best, best_residual = wk, np.inf
     for _ in range(iterations):
         g, J = (np.array(m.full(), dtype=float) for m in G(wk))
         g = g.ravel()
-        if np.max(np.abs(g), initial=0.0) <= 1e-12 * max(1.0, np.max(np.abs(wk), initial=0)):
+        residual = float(np.max(np.abs(g), initial=0.0))
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(J))):
+            break  # the search left the region where the map is defined: keep the best point
+        if residual < best_residual:
+            best, best_residual = wk, residual
+        if residual <= 1e-12 * max(1.0, float(np.max(np.abs(wk), initial=0.0))):
             break
         try:
             wk = wk - np.linalg.lstsq(J, g, rcond=None)[0]
         except np.linalg.LinAlgError:
             break
-    g = np.array(G(wk)[0].full(), dtype=float).ravel()
     nx = fused.x.numel()
-    return wk[:nx], wk[nx:], float(np.max(np.abs(g), initial=0.0))
+    return best[:nx], best[nx:], best_residual
