@@ -8,7 +8,6 @@ import pathlib
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import yaml
@@ -78,7 +77,9 @@ def test_an_interrupt_inside_the_trajectory_stops_linearize(tmp_path, signum):
          # (the scenario's own 25 s took 5 s on a quiet machine: CI once finished first)
          "--set", "experiment.stop=2500"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(5.0)  # loading and fusing, then inside the trajectory
+    for line in proc.stderr:  # said once loading and fusing are done
+        if "simulating the trajectory to t = 2500 s" in line:
+            break
     if proc.poll() is not None:
         pytest.fail(f"linearize ended before the signal: {proc.communicate()}")
     proc.send_signal(signum)

@@ -191,6 +191,8 @@ def _along_trajectory(fused, scenario, at_time: float | None):
     if not 0 < t <= exp.stop:
         raise InputError(f"--time: {t} s is outside (0, {exp.stop}] s, the scenario's "
                          "experiment.stop (the trajectory is not simulated beyond it)")
+    print(f"linearize: simulating the trajectory to t = {t:g} s (fixed-step RK4 at "
+          f"{exp.step:g} s)", file=sys.stderr, flush=True)  # a long one says what it does
     ref = fused.simulate(t, exp.step, method="rk4", substeps=1, signals=[])
     x = np.array(ref.metadata["final_state"])
     z = np.array(ref.metadata["final_discrete_state"])
