@@ -3,9 +3,9 @@
 A metric or plot often needs a number that a component already holds: the radius and centre of
 the circle ``tracking_error_mm`` measures against, the reference circle a path plot draws, the
 slope lambda of a phase plot's sliding surface, the band of ``fraction_within`` (a boundary
-layer). Written as a number it goes stale when ``--set``,
-a matrix row or a sweep changes the component; so each such key also takes the parameter itself
-(``'component.parameter'``, e.g. ``radius: path.R``), and the circle keys take the path
+layer). Written as a number it goes stale when ``--set``, a matrix row or a sweep changes the
+component; so each such key also takes the parameter itself (``'component.parameter'``,
+e.g. ``radius: path.R``), and the circle keys take the path
 component (``path: path``, by default the scenario's one circular ``reference_path``). Where a
 scenario keeps a literal that equals a parameter some case changes, :func:`stale_restatements`
 says so (an error with ``experiment.strict: true``).
